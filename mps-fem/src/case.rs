@@ -1,0 +1,535 @@
+//! The case file (TOML): everything a run needs. Unknown keys are refused
+//! with the key's name and the keys allowed; impossible values are refused
+//! with the field's path, what is allowed and how to fix it.
+
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// A case as written in its file. `Serialize` gives back the case as run.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Case {
+    pub simulation: Simulation,
+    #[serde(default)]
+    pub fluid: FluidSection,
+    #[serde(default)]
+    pub mps: MpsSection,
+    pub tank: Tank,
+    #[serde(default)]
+    pub domain: DomainSection,
+    #[serde(default)]
+    pub fluid_blocks: Vec<FluidBlock>,
+    #[serde(default)]
+    pub probes: Vec<Probe>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Simulation {
+    /// 2 or 3.
+    pub dimension: usize,
+    /// Particle spacing l0 (m).
+    pub dp: f64,
+    /// Simulated time at which the run ends (s).
+    pub end_time: f64,
+    /// Fixed time step (s). Give either `dt` or `courant`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dt: Option<f64>,
+    /// Target Courant number `u_max dt / dp` for an adaptive step.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub courant: Option<f64>,
+    /// Upper bound of the adaptive step (s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dt_max: Option<f64>,
+    /// Simulated time between frames (s).
+    pub output_interval: f64,
+    /// Steps between rows of probes.csv (1: every step).
+    #[serde(default = "one")]
+    pub probe_every: usize,
+}
+
+fn one() -> usize {
+    1
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FluidSection {
+    /// kg/m^3.
+    #[serde(default = "default_density")]
+    pub density: f64,
+    /// m^2/s (paper: 1.01e-6).
+    #[serde(default = "default_viscosity")]
+    pub kinematic_viscosity: f64,
+    /// m/s^2; default: -9.81 along the last axis.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gravity: Option<Vec<f64>>,
+}
+
+fn default_density() -> f64 {
+    1000.0
+}
+fn default_viscosity() -> f64 {
+    1.01e-6
+}
+
+impl Default for FluidSection {
+    fn default() -> Self {
+        FluidSection {
+            density: default_density(),
+            kinematic_viscosity: default_viscosity(),
+            gravity: None,
+        }
+    }
+}
+
+/// The MPS constants. Defaults: the paper (Section 2.1) where it gives one.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MpsSection {
+    /// Density / gradient / divergence radius in units of dp (2.1, as in
+    /// Koshizuka & Oka and the SJTU MLParticle solver).
+    #[serde(default = "default_re")]
+    pub re_density: f64,
+    /// Laplacian radius in dp; default 4.0 in 2D, 3.1 in 3D (DESIGN.md 2).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub re_laplacian: Option<f64>,
+    /// Eq. 8 (paper: 0.01).
+    #[serde(default = "default_gamma")]
+    pub gamma: f64,
+    /// Eq. 10 (paper: 0.8).
+    #[serde(default = "default_beta")]
+    pub surface_beta: f64,
+    /// Eq. 11 (paper: 0.9).
+    #[serde(default = "default_alpha")]
+    pub surface_alpha: f64,
+    /// Collision distance in dp (paper: 0.8).
+    #[serde(default = "default_collision_distance")]
+    pub collision_distance: f64,
+    /// Eqs. 12-13 (paper: 0.5).
+    #[serde(default = "default_collision_coefficient")]
+    pub collision_coefficient: f64,
+    /// Relative PCG residual.
+    #[serde(default = "default_ppe_tolerance")]
+    pub ppe_tolerance: f64,
+    #[serde(default = "default_ppe_max_iterations")]
+    pub ppe_max_iterations: usize,
+    #[serde(default = "yes")]
+    pub clamp_negative_pressure: bool,
+    /// The largest Courant number a fixed dt may reach, from the free-fall
+    /// speed estimate `sqrt(2 g H)`.
+    #[serde(default = "default_courant_max")]
+    pub courant_max: f64,
+}
+
+fn default_re() -> f64 {
+    2.1
+}
+fn default_gamma() -> f64 {
+    0.01
+}
+fn default_beta() -> f64 {
+    0.8
+}
+fn default_alpha() -> f64 {
+    0.9
+}
+fn default_collision_distance() -> f64 {
+    0.8
+}
+fn default_collision_coefficient() -> f64 {
+    0.5
+}
+fn default_ppe_tolerance() -> f64 {
+    1e-7
+}
+fn default_ppe_max_iterations() -> usize {
+    5000
+}
+fn yes() -> bool {
+    true
+}
+fn default_courant_max() -> f64 {
+    0.5
+}
+
+impl Default for MpsSection {
+    fn default() -> Self {
+        MpsSection {
+            re_density: default_re(),
+            re_laplacian: None,
+            gamma: default_gamma(),
+            surface_beta: default_beta(),
+            surface_alpha: default_alpha(),
+            collision_distance: default_collision_distance(),
+            collision_coefficient: default_collision_coefficient(),
+            ppe_tolerance: default_ppe_tolerance(),
+            ppe_max_iterations: default_ppe_max_iterations(),
+            clamp_negative_pressure: true,
+            courant_max: default_courant_max(),
+        }
+    }
+}
+
+/// The tank: the inner box holds the water; wall and dummy layers lie outside it.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Tank {
+    pub min: Vec<f64>,
+    pub max: Vec<f64>,
+    /// Wall + dummy layers; default: enough for the density radius.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub layers: Option<usize>,
+    /// No wall above the tank (the last axis is vertical).
+    #[serde(default = "yes")]
+    pub open_top: bool,
+}
+
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DomainSection {
+    /// How far above the tank particles may fly before the run stops (m);
+    /// default: the tank's height.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub top_margin: Option<f64>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FluidBlock {
+    pub min: Vec<f64>,
+    pub max: Vec<f64>,
+    /// Initial velocity (m/s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub velocity: Option<Vec<f64>>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Probe {
+    pub name: String,
+    pub point: Vec<f64>,
+}
+
+/// A refused case: the file, the field and what is wrong with it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CaseError {
+    pub file: PathBuf,
+    pub field: String,
+    pub message: String,
+}
+
+impl std::fmt::Display for CaseError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.field.is_empty() {
+            write!(f, "{}: {}", self.file.display(), self.message)
+        } else {
+            write!(
+                f,
+                "{}: field `{}`: {}",
+                self.file.display(),
+                self.field,
+                self.message
+            )
+        }
+    }
+}
+
+impl std::error::Error for CaseError {}
+
+impl Case {
+    /// Reads and validates a case file.
+    pub fn load(path: &Path) -> Result<Case, CaseError> {
+        let text = std::fs::read_to_string(path).map_err(|e| CaseError {
+            file: path.to_owned(),
+            field: String::new(),
+            message: format!("cannot read the case file: {e}"),
+        })?;
+        Case::parse(&text, path)
+    }
+
+    /// Parses and validates case text; `path` is used in messages.
+    pub fn parse(text: &str, path: &Path) -> Result<Case, CaseError> {
+        let case: Case = toml::from_str(text).map_err(|e| {
+            let msg = e.message().to_string();
+            let line = e
+                .span()
+                .map(|s| {
+                    format!(
+                        " (line {})",
+                        text[..s.start.min(text.len())].lines().count().max(1)
+                    )
+                })
+                .unwrap_or_default();
+            let field = msg
+                .strip_prefix("unknown field `")
+                .and_then(|r| r.split('`').next())
+                .map(str::to_owned)
+                .unwrap_or_default();
+            CaseError {
+                file: path.to_owned(),
+                field,
+                message: format!("{msg}{line}; see the case format in README.md"),
+            }
+        })?;
+        case.validate(path)?;
+        Ok(case)
+    }
+
+    /// The Laplacian radius in dp.
+    pub fn re_laplacian(&self) -> f64 {
+        self.mps
+            .re_laplacian
+            .unwrap_or(if self.simulation.dimension == 2 {
+                4.0
+            } else {
+                3.1
+            })
+    }
+
+    /// Gravity as given, or -9.81 m/s^2 along the vertical (last) axis.
+    pub fn gravity(&self) -> Vec<f64> {
+        self.fluid.gravity.clone().unwrap_or_else(|| {
+            let mut g = vec![0.0; self.simulation.dimension];
+            g[self.simulation.dimension - 1] = -9.81;
+            g
+        })
+    }
+
+    /// Wall + dummy layers: enough that a wall particle sees a full
+    /// neighbourhood at the density radius.
+    pub fn layers(&self) -> usize {
+        self.tank
+            .layers
+            .unwrap_or_else(|| (self.mps.re_density - 1e-9).ceil().max(2.0) as usize)
+    }
+
+    fn validate(&self, path: &Path) -> Result<(), CaseError> {
+        let err = |field: &str, message: String| CaseError {
+            file: path.to_owned(),
+            field: field.to_owned(),
+            message,
+        };
+        let s = &self.simulation;
+        if s.dimension != 2 && s.dimension != 3 {
+            return Err(err(
+                "simulation.dimension",
+                format!("must be 2 or 3 (got {})", s.dimension),
+            ));
+        }
+        let d = s.dimension;
+        let positive = |field: &str, v: f64, what: &str| -> Result<(), CaseError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(err(
+                    field,
+                    format!("must be a positive number of {what} (got {v})"),
+                ))
+            }
+        };
+        positive("simulation.dp", s.dp, "metres, e.g. 0.005")?;
+        positive("simulation.end_time", s.end_time, "seconds")?;
+        positive("simulation.output_interval", s.output_interval, "seconds")?;
+        match (s.dt, s.courant) {
+            (Some(dt), None) => positive("simulation.dt", dt, "seconds")?,
+            (None, Some(c)) => {
+                positive("simulation.courant", c, "(typically 0.1 to 0.3)")?;
+                if c > self.mps.courant_max {
+                    return Err(err(
+                        "simulation.courant",
+                        format!(
+                            "{c} exceeds mps.courant_max = {}; use a smaller Courant number",
+                            self.mps.courant_max
+                        ),
+                    ));
+                }
+                if let Some(m) = s.dt_max {
+                    positive("simulation.dt_max", m, "seconds")?;
+                }
+            }
+            (Some(_), Some(_)) => {
+                return Err(err(
+                    "simulation.dt",
+                    "give either `dt` (fixed step) or `courant` (adaptive), not both".into(),
+                ))
+            }
+            (None, None) => {
+                return Err(err(
+                    "simulation.dt",
+                    "missing: give `dt` (fixed step, s) or `courant` (e.g. 0.2)".into(),
+                ))
+            }
+        }
+        if s.dt.is_some() && s.dt_max.is_some() {
+            return Err(err("simulation.dt_max", "only goes with `courant`".into()));
+        }
+        if s.probe_every == 0 {
+            return Err(err(
+                "simulation.probe_every",
+                "must be at least 1 (steps between probe rows)".into(),
+            ));
+        }
+        let vec_len = |field: &str, v: &[f64]| -> Result<(), CaseError> {
+            if v.len() != d {
+                return Err(err(
+                    field,
+                    format!("must have {d} components for a {d}D case (got {})", v.len()),
+                ));
+            }
+            if v.iter().any(|x| !x.is_finite()) {
+                return Err(err(field, "components must be finite numbers".into()));
+            }
+            Ok(())
+        };
+        positive("fluid.density", self.fluid.density, "kg/m^3")?;
+        if !(self.fluid.kinematic_viscosity >= 0.0) || !self.fluid.kinematic_viscosity.is_finite() {
+            return Err(err(
+                "fluid.kinematic_viscosity",
+                "must be >= 0 (m^2/s; water: 1.01e-6)".into(),
+            ));
+        }
+        if let Some(g) = &self.fluid.gravity {
+            vec_len("fluid.gravity", g)?;
+        }
+        let m = &self.mps;
+        positive(
+            "mps.re_density",
+            m.re_density,
+            "particle spacings (paper: 2.1)",
+        )?;
+        if let Some(r) = m.re_laplacian {
+            positive(
+                "mps.re_laplacian",
+                r,
+                "particle spacings (4.0 in 2D, 3.1 in 3D)",
+            )?;
+        }
+        if m.re_density < 1.5 || self.re_laplacian() < 1.5 {
+            return Err(err(
+                "mps.re_density",
+                "influence radii below 1.5 dp leave particles without neighbours".into(),
+            ));
+        }
+        if !(0.0..=1.0).contains(&m.gamma) {
+            return Err(err(
+                "mps.gamma",
+                format!("must lie in [0, 1] (paper: 0.01; got {})", m.gamma),
+            ));
+        }
+        if !(m.surface_beta > 0.0 && m.surface_beta < 1.0) {
+            return Err(err(
+                "mps.surface_beta",
+                format!("must lie in (0, 1) (paper: 0.8; got {})", m.surface_beta),
+            ));
+        }
+        if !(m.surface_alpha > 0.0) {
+            return Err(err(
+                "mps.surface_alpha",
+                format!("must be > 0 (paper: 0.9; got {})", m.surface_alpha),
+            ));
+        }
+        if !(m.collision_distance >= 0.0 && m.collision_distance < 1.0) {
+            return Err(err(
+                "mps.collision_distance",
+                format!(
+                    "must lie in [0, 1) dp (paper: 0.8; got {})",
+                    m.collision_distance
+                ),
+            ));
+        }
+        if !(0.0..=1.0).contains(&m.collision_coefficient) {
+            return Err(err(
+                "mps.collision_coefficient",
+                format!(
+                    "must lie in [0, 1] (paper: 0.5; got {})",
+                    m.collision_coefficient
+                ),
+            ));
+        }
+        if !(m.ppe_tolerance > 0.0 && m.ppe_tolerance < 1.0) {
+            return Err(err(
+                "mps.ppe_tolerance",
+                format!("must lie in (0, 1), e.g. 1e-7 (got {})", m.ppe_tolerance),
+            ));
+        }
+        if m.ppe_max_iterations == 0 {
+            return Err(err("mps.ppe_max_iterations", "must be at least 1".into()));
+        }
+        positive("mps.courant_max", m.courant_max, "(e.g. 0.5)")?;
+        vec_len("tank.min", &self.tank.min)?;
+        vec_len("tank.max", &self.tank.max)?;
+        for a in 0..d {
+            if self.tank.max[a] - self.tank.min[a] < 2.0 * s.dp {
+                return Err(err(
+                    "tank.max",
+                    format!("must exceed tank.min by at least 2 dp along axis {a}"),
+                ));
+            }
+        }
+        if let Some(l) = self.tank.layers {
+            let need = (m.re_density - 1e-9).ceil() as usize;
+            if l < need {
+                return Err(err("tank.layers", format!("{l} layers leave wall particles short of neighbours: use at least {need} (ceil of mps.re_density)")));
+            }
+        }
+        if let Some(t) = self.domain.top_margin {
+            if !(t >= 0.0) {
+                return Err(err("domain.top_margin", "must be >= 0 (m)".into()));
+            }
+        }
+        if self.fluid_blocks.is_empty() {
+            return Err(err(
+                "fluid_blocks",
+                "a case needs at least one [[fluid_blocks]] table with `min` and `max`".into(),
+            ));
+        }
+        let tol = 1e-9 * (1.0 + self.tank.max.iter().fold(0.0f64, |a, b| a.max(b.abs())));
+        for (k, b) in self.fluid_blocks.iter().enumerate() {
+            vec_len(&format!("fluid_blocks[{k}].min"), &b.min)?;
+            vec_len(&format!("fluid_blocks[{k}].max"), &b.max)?;
+            if let Some(v) = &b.velocity {
+                vec_len(&format!("fluid_blocks[{k}].velocity"), v)?;
+            }
+            for a in 0..d {
+                if b.max[a] <= b.min[a] {
+                    return Err(err(
+                        &format!("fluid_blocks[{k}].max"),
+                        format!("must exceed `min` along axis {a}"),
+                    ));
+                }
+                if b.min[a] < self.tank.min[a] - tol || b.max[a] > self.tank.max[a] + tol {
+                    let which = if b.min[a] < self.tank.min[a] - tol {
+                        "min"
+                    } else {
+                        "max"
+                    };
+                    return Err(err(
+                        &format!("fluid_blocks[{k}].{which}"),
+                        format!(
+                            "the block [{:?}, {:?}] lies outside the tank [{:?}, {:?}] along axis {a}; move it inside the tank",
+                            b.min, b.max, self.tank.min, self.tank.max
+                        ),
+                    ));
+                }
+            }
+        }
+        let mut names = std::collections::HashSet::new();
+        for (k, p) in self.probes.iter().enumerate() {
+            if p.name.is_empty() || p.name.contains(',') || p.name.contains('"') || p.name == "t" {
+                return Err(err(
+                    &format!("probes[{k}].name"),
+                    format!("`{}` is not a usable CSV column name", p.name),
+                ));
+            }
+            if !names.insert(p.name.clone()) {
+                return Err(err(
+                    &format!("probes[{k}].name"),
+                    format!("`{}` is used twice", p.name),
+                ));
+            }
+            vec_len(&format!("probes[{k}].point"), &p.point)?;
+        }
+        Ok(())
+    }
+}

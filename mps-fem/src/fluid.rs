@@ -1,0 +1,425 @@
+//! The MPS fractional step (Section 2.1): explicit viscosity and gravity,
+//! the collision model, the pressure Poisson equation with the mixed source
+//! term, and the pressure-gradient correction of velocity and position.
+
+use crate::collision;
+use crate::neighbours::{Grid, NeighbourList};
+use crate::operators::Operators;
+use crate::particles::{Kind, Particles, NO_WALL};
+use crate::pressure::{Ppe, SolveReport, NOT_UNKNOWN};
+use crate::reduce;
+use crate::surface;
+use crate::vector::Vector;
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// The physical and numerical constants of the fluid; every one is a case
+/// setting, the defaults are the paper's.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct FluidParams<const D: usize> {
+    /// Initial particle spacing l0 = dp (m).
+    pub l0: f64,
+    /// kg/m^3.
+    pub density: f64,
+    /// Kinematic viscosity (m^2/s).
+    pub viscosity: f64,
+    pub gravity: Vector<D>,
+    /// Weight of the number-density term in Eq. 8 (paper: 0.01).
+    pub gamma: f64,
+    /// Eq. 10 threshold (paper: 0.8).
+    pub beta: f64,
+    /// Eq. 11 threshold (paper: 0.9).
+    pub alpha: f64,
+    /// Collision distance as a fraction of l0 (paper: 0.8).
+    pub collision_distance: f64,
+    /// Collision coefficient epsilon of Eqs. 12-13 (paper: 0.5).
+    pub collision_coefficient: f64,
+    /// Relative residual at which the PCG stops.
+    pub ppe_tolerance: f64,
+    pub ppe_max_iterations: usize,
+    /// Negative pressures are set to zero before the gradient.
+    pub clamp_negative_pressure: bool,
+}
+
+/// Wall-clock seconds spent in each phase, summed over steps.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct PhaseTimes {
+    pub neighbours: f64,
+    pub ppe_assembly: f64,
+    pub ppe_solve: f64,
+    pub rest: f64,
+}
+
+/// Why a step could not be taken.
+#[derive(Clone, Debug, PartialEq)]
+pub enum StepError {
+    /// A particle left the grid (or its position is not finite).
+    LeftDomain {
+        id: u32,
+        pos: Vec<f64>,
+        lo: Vec<f64>,
+        hi: Vec<f64>,
+    },
+    /// The pressure solve produced a NaN or infinite value.
+    NonFinitePressure { id: u32, residual: f64 },
+}
+
+impl std::fmt::Display for StepError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            StepError::LeftDomain { id, pos, lo, hi } => write!(
+                f,
+                "particle {id} left the domain: position {pos:?} is outside [{lo:?}, {hi:?}] \
+                 (the flow blew up, or the domain is too small: raise [domain] top_margin)"
+            ),
+            StepError::NonFinitePressure { id, residual } => write!(
+                f,
+                "pressure turned NaN or infinite at particle {id} (PPE residual {residual:e}); \
+                 the time step is probably too large"
+            ),
+        }
+    }
+}
+
+/// What one step did.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct StepReport {
+    pub ppe: SolveReport,
+    pub max_speed: f64,
+    pub collisions: usize,
+    pub surface_particles: usize,
+}
+
+/// The fluid: particles, constants, and the derived search structures.
+#[derive(Clone, Debug)]
+pub struct Fluid<const D: usize> {
+    pub particles: Particles<D>,
+    pub params: FluidParams<D>,
+    pub ops: Operators,
+    pub grid: Grid<D>,
+    pub nl: NeighbourList,
+    pub ppe: Ppe,
+    pub times: PhaseTimes,
+    /// Number density at the last pressure solve (Eq. 9).
+    pub number_density: Vec<f64>,
+    index_of_id: Vec<u32>,
+    scratch: Vec<Vector<D>>,
+    have_list: bool,
+}
+
+impl<const D: usize> Fluid<D> {
+    /// `re` and `re_lap` are absolute radii; `lo`, `hi` bound the domain.
+    pub fn new(
+        particles: Particles<D>,
+        params: FluidParams<D>,
+        re: f64,
+        re_lap: f64,
+        lo: Vector<D>,
+        hi: Vector<D>,
+    ) -> Self {
+        let ops = Operators::new(D, params.l0, re, re_lap);
+        let grid = Grid::new(lo, hi, re.max(re_lap));
+        Fluid {
+            particles,
+            params,
+            ops,
+            grid,
+            nl: NeighbourList::default(),
+            ppe: Ppe::default(),
+            times: PhaseTimes::default(),
+            number_density: Vec::new(),
+            index_of_id: Vec::new(),
+            scratch: Vec::new(),
+            have_list: false,
+        }
+    }
+
+    fn left_domain(&self, index: usize) -> StepError {
+        let (lo, hi) = self.grid.bounds();
+        StepError::LeftDomain {
+            id: self.particles.id[index],
+            pos: self.particles.pos[index].iter().copied().collect(),
+            lo: lo.iter().copied().collect(),
+            hi: hi.iter().copied().collect(),
+        }
+    }
+
+    /// Sorts the particles by cell and rebuilds the neighbour list.
+    pub fn search(&mut self) -> Result<(), StepError> {
+        let t = Instant::now();
+        if let Err(e) = self.grid.build(&self.particles.pos) {
+            return Err(self.left_domain(e.index));
+        }
+        let order = std::mem::take(&mut self.grid.order);
+        self.particles.permute(&order);
+        self.grid.order = order;
+        self.grid.assume_sorted();
+        let radius = self.ops.re.max(self.ops.re_lap);
+        self.nl.build(&self.grid, &self.particles.pos, radius);
+        self.index_of_id.resize(self.particles.len(), 0);
+        for (k, &id) in self.particles.id.iter().enumerate() {
+            self.index_of_id[id as usize] = k as u32;
+        }
+        self.have_list = true;
+        self.times.neighbours += t.elapsed().as_secs_f64();
+        Ok(())
+    }
+
+    /// One fractional step of length `dt`.
+    pub fn step(&mut self, dt: f64) -> Result<StepReport, StepError> {
+        if !self.have_list {
+            self.search()?;
+        }
+        let t_rest = Instant::now();
+        let prm = self.params.clone();
+        let ops = self.ops;
+        // 1. Explicit viscosity and gravity: u* = u + dt (nu lap u + g).
+        //    (Uses the list of the last search; pairs drift by < C l0.)
+        {
+            let p = &self.particles;
+            let nl = &self.nl;
+            self.scratch.resize(p.len(), Vector::<D>::zeros());
+            self.scratch
+                .par_iter_mut()
+                .with_min_len(512)
+                .enumerate()
+                .for_each(|(i, u)| {
+                    *u = if p.kind[i] == Kind::Fluid {
+                        let lap = if prm.viscosity > 0.0 {
+                            ops.laplacian_vector(i, &p.pos, nl, &p.vel)
+                        } else {
+                            Vector::<D>::zeros()
+                        };
+                        p.vel[i] + (lap * prm.viscosity + prm.gravity) * dt
+                    } else {
+                        p.vel[i]
+                    };
+                });
+        }
+        std::mem::swap(&mut self.scratch, &mut self.particles.vel);
+        // 2. r* = r + dt u*.
+        {
+            let p = &mut self.particles;
+            let (pos, vel, kind) = (&mut p.pos, &p.vel, &p.kind);
+            pos.par_iter_mut()
+                .with_min_len(512)
+                .enumerate()
+                .for_each(|(i, x)| {
+                    if kind[i] == Kind::Fluid {
+                        *x += vel[i] * dt;
+                    }
+                });
+        }
+        // 3. Collisions on (r*, u*).
+        let collisions = {
+            let p = &self.particles;
+            collision::corrections(
+                &p.pos,
+                &p.vel,
+                &p.kind,
+                &self.nl,
+                prm.collision_distance * prm.l0,
+                prm.collision_coefficient,
+                &mut self.scratch,
+            )
+        };
+        if collisions > 0 {
+            let du = &self.scratch;
+            let p = &mut self.particles;
+            p.vel
+                .par_iter_mut()
+                .with_min_len(1024)
+                .zip(&mut p.pos)
+                .zip(du)
+                .for_each(|((v, x), d)| {
+                    *v += d;
+                    *x += d * dt;
+                });
+        }
+        self.times.rest += t_rest.elapsed().as_secs_f64();
+        // 4. Neighbours at r*.
+        self.search()?;
+        // 5. Number density and free surface at r*.
+        let t_asm = Instant::now();
+        {
+            let p = &self.particles;
+            let nl = &self.nl;
+            self.number_density.resize(p.len(), 0.0);
+            self.number_density
+                .par_iter_mut()
+                .with_min_len(512)
+                .enumerate()
+                .for_each(|(i, n)| {
+                    *n = if p.kind[i] == Kind::Dummy {
+                        0.0
+                    } else {
+                        ops.number_density(i, &p.pos, nl, |_| true)
+                    };
+                });
+        }
+        {
+            let p = &mut self.particles;
+            surface::detect(
+                &ops,
+                &p.pos,
+                &p.kind,
+                &self.number_density,
+                &self.nl,
+                prm.beta,
+                prm.alpha,
+                &mut p.free_surface,
+            );
+        }
+        // 6. PPE (Eq. 8), scaled by -n0 lambda / 2D.
+        let scale = -1.0 / ops.laplacian_factor(D);
+        {
+            let p = &self.particles;
+            let nl = &self.nl;
+            let n = &self.number_density;
+            let n0 = ops.lattice.n0;
+            let rho = prm.density;
+            let g = prm.gamma;
+            self.ppe.assemble(
+                &p.pos,
+                nl,
+                ops.re_lap,
+                |i| p.kind[i] != Kind::Dummy && !p.free_surface[i],
+                |j| p.kind[j] != Kind::Dummy,
+                |i| {
+                    let div = ops.divergence(i, &p.pos, nl, &p.vel);
+                    let b = (1.0 - g) * rho / dt * div - g * rho / (dt * dt) * (n[i] - n0) / n0;
+                    scale * b
+                },
+                |i| p.pressure[i],
+            );
+        }
+        self.times.ppe_assembly += t_asm.elapsed().as_secs_f64();
+        let t_solve = Instant::now();
+        let rep = self.ppe.solve(prm.ppe_tolerance, prm.ppe_max_iterations);
+        self.times.ppe_solve += t_solve.elapsed().as_secs_f64();
+        let t_rest = Instant::now();
+        if let Some(k) = self.ppe.x.iter().position(|x| !x.is_finite()) {
+            return Err(StepError::NonFinitePressure {
+                id: self.particles.id[self.ppe.particle[k] as usize],
+                residual: rep.relative_residual,
+            });
+        }
+        // 7. Pressures: solved, Dirichlet, then dummies from their wall particle
+        //    with the hydrostatic increment rho g . (r_dummy - r_wall).
+        {
+            let p = &mut self.particles;
+            let ppe = &self.ppe;
+            let clamp = prm.clamp_negative_pressure;
+            p.pressure
+                .par_iter_mut()
+                .with_min_len(512)
+                .enumerate()
+                .for_each(|(i, pr)| {
+                    let u = ppe.unknown[i];
+                    *pr = if u == NOT_UNKNOWN {
+                        0.0
+                    } else {
+                        ppe.x[u as usize]
+                    };
+                    if clamp && *pr < 0.0 {
+                        *pr = 0.0;
+                    }
+                });
+            let idx = &self.index_of_id;
+            let (pos, kind, wall_ref, fs) = (&p.pos, &p.kind, &p.wall_ref, &p.free_surface);
+            let solved = p.pressure.clone();
+            p.pressure
+                .par_iter_mut()
+                .with_min_len(512)
+                .enumerate()
+                .for_each(|(i, pr)| {
+                    if kind[i] == Kind::Dummy && wall_ref[i] != NO_WALL {
+                        let w = idx[wall_ref[i] as usize] as usize;
+                        *pr = if fs[w] {
+                            0.0
+                        } else {
+                            (solved[w] + prm.density * prm.gravity.dot(&(pos[i] - pos[w]))).max(0.0)
+                        };
+                    }
+                });
+        }
+        // 8. Pressure gradient (Eq. 4): u = u* - dt/rho grad p, r = r* + dt du.
+        {
+            let p = &self.particles;
+            let nl = &self.nl;
+            self.scratch.resize(p.len(), Vector::<D>::zeros());
+            self.scratch
+                .par_iter_mut()
+                .with_min_len(512)
+                .enumerate()
+                .for_each(|(i, du)| {
+                    *du = if p.kind[i] == Kind::Fluid {
+                        ops.gradient(i, &p.pos, nl, p.pressure[i], |j| Some(p.pressure[j]))
+                            * (-dt / prm.density)
+                    } else {
+                        Vector::<D>::zeros()
+                    };
+                });
+        }
+        {
+            let du = &self.scratch;
+            let p = &mut self.particles;
+            p.vel
+                .par_iter_mut()
+                .with_min_len(1024)
+                .zip(&mut p.pos)
+                .zip(du)
+                .for_each(|((v, x), d)| {
+                    *v += d;
+                    *x += d * dt;
+                });
+        }
+        let p = &self.particles;
+        let max_speed = reduce::max(p.len(), |i| {
+            if p.kind[i] == Kind::Fluid {
+                p.vel[i].norm()
+            } else {
+                0.0
+            }
+        });
+        let surface_particles = p.free_surface.iter().filter(|&&s| s).count();
+        self.times.rest += t_rest.elapsed().as_secs_f64();
+        Ok(StepReport {
+            ppe: rep,
+            max_speed,
+            collisions,
+            surface_particles,
+        })
+    }
+
+    /// Kernel-weighted pressure of the fluid particles around `x` (Eq. 3
+    /// weights at the density radius); 0 Pa where no fluid particle is near.
+    pub fn probe_pressure(&self, x: &Vector<D>) -> f64 {
+        let p = &self.particles;
+        let (mut sw, mut sp) = (0.0, 0.0);
+        self.grid
+            .for_each_near_point(&p.pos, x, self.ops.re, |j, _, r| {
+                if p.kind[j] == Kind::Fluid {
+                    let w = crate::kernel::weight(r, self.ops.re);
+                    sw += w;
+                    sp += w * p.pressure[j];
+                }
+            });
+        if sw > 0.0 {
+            sp / sw
+        } else {
+            0.0
+        }
+    }
+
+    /// Bytes held by the particle arrays and the solver structures.
+    pub fn bytes(&self) -> usize {
+        let n = self.particles.len();
+        let per = 4 + 1 + 2 * 8 * D + 8 + 1 + 4; // id kind pos vel p fs wall_ref
+        n * per
+            + self.nl.bytes()
+            + self.ppe.bytes()
+            + self.scratch.capacity() * 8 * D
+            + self.number_density.capacity() * 8
+    }
+}

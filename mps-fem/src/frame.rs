@@ -1,0 +1,198 @@
+//! Frames: the whole particle state at one output time, in a compact binary
+//! file written to a temporary name and renamed, so a reader sees a frame
+//! whole or not at all.
+//!
+//! Layout (little-endian, version 1): `MPSFRAME`, u32 version, u32 dim,
+//! u64 step, f64 time, u64 n; then id u32[n], kind u8[n], free_surface
+//! u8[n], position f64[n*dim], velocity f64[n*dim], pressure f64[n];
+//! then `ENDFRAME`. Particles are in id order.
+
+use crate::particles::{Kind, Particles};
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+
+const MAGIC: &[u8; 8] = b"MPSFRAME";
+const END: &[u8; 8] = b"ENDFRAME";
+pub const VERSION: u32 = 1;
+
+/// A frame read back (dimension-free: vectors padded to 3 components).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Frame {
+    pub dim: usize,
+    pub step: u64,
+    pub time: f64,
+    pub id: Vec<u32>,
+    pub kind: Vec<u8>,
+    pub free_surface: Vec<u8>,
+    pub pos: Vec<[f64; 3]>,
+    pub vel: Vec<[f64; 3]>,
+    pub pressure: Vec<f64>,
+}
+
+/// The file name of frame k.
+pub fn file_name(k: u64) -> String {
+    format!("frame_{k:06}.bin")
+}
+
+/// Writes the particles in id order; `index_of_id` maps an id to its index.
+pub fn write<const D: usize>(
+    path: &Path,
+    step: u64,
+    time: f64,
+    p: &Particles<D>,
+) -> std::io::Result<()> {
+    let n = p.len();
+    let mut order = vec![0u32; n];
+    for (k, &id) in p.id.iter().enumerate() {
+        order[id as usize] = k as u32;
+    }
+    let mut buf: Vec<u8> = Vec::with_capacity(48 + n * (6 + 8 * (2 * D + 1)) + 8);
+    buf.extend_from_slice(MAGIC);
+    buf.extend_from_slice(&VERSION.to_le_bytes());
+    buf.extend_from_slice(&(D as u32).to_le_bytes());
+    buf.extend_from_slice(&step.to_le_bytes());
+    buf.extend_from_slice(&time.to_le_bytes());
+    buf.extend_from_slice(&(n as u64).to_le_bytes());
+    for &k in &order {
+        buf.extend_from_slice(&p.id[k as usize].to_le_bytes());
+    }
+    for &k in &order {
+        buf.push(p.kind[k as usize] as u8);
+    }
+    for &k in &order {
+        buf.push(u8::from(p.free_surface[k as usize]));
+    }
+    for &k in &order {
+        for a in 0..D {
+            buf.extend_from_slice(&p.pos[k as usize][a].to_le_bytes());
+        }
+    }
+    for &k in &order {
+        for a in 0..D {
+            buf.extend_from_slice(&p.vel[k as usize][a].to_le_bytes());
+        }
+    }
+    for &k in &order {
+        buf.extend_from_slice(&p.pressure[k as usize].to_le_bytes());
+    }
+    buf.extend_from_slice(END);
+    write_atomic(path, &buf)
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same folder,
+/// synced and renamed.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let name = path
+        .file_name()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = path.with_file_name(format!(".{name}.tmp"));
+    {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+    }
+    std::fs::rename(&tmp, path)
+}
+
+fn bad(path: &Path, what: &str) -> std::io::Error {
+    std::io::Error::new(
+        std::io::ErrorKind::InvalidData,
+        format!("{}: {what}", path.display()),
+    )
+}
+
+/// Reads a frame, refusing a truncated or foreign file.
+pub fn read(path: &Path) -> std::io::Result<Frame> {
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)?.read_to_end(&mut bytes)?;
+    let mut at = 0usize;
+    let mut take = |k: usize| -> std::io::Result<&[u8]> {
+        if at + k > bytes.len() {
+            return Err(bad(path, "truncated frame"));
+        }
+        at += k;
+        Ok(&bytes[at - k..at])
+    };
+    if take(8)? != MAGIC {
+        return Err(bad(path, "not an mps-fem frame"));
+    }
+    let u32_ = |b: &[u8]| u32::from_le_bytes(b.try_into().unwrap());
+    let u64_ = |b: &[u8]| u64::from_le_bytes(b.try_into().unwrap());
+    let f64_ = |b: &[u8]| f64::from_le_bytes(b.try_into().unwrap());
+    let version = u32_(take(4)?);
+    if version != VERSION {
+        return Err(bad(
+            path,
+            &format!("frame version {version}, this post reads {VERSION}"),
+        ));
+    }
+    let dim = u32_(take(4)?) as usize;
+    if dim != 2 && dim != 3 {
+        return Err(bad(path, "dimension is not 2 or 3"));
+    }
+    let step = u64_(take(8)?);
+    let time = f64_(take(8)?);
+    let n = u64_(take(8)?) as usize;
+    if n > bytes_len_bound(&bytes) {
+        return Err(bad(path, "particle count larger than the file"));
+    }
+    let id = take(4 * n)?.chunks_exact(4).map(u32_).collect();
+    let kind: Vec<u8> = take(n)?.to_vec();
+    if kind.iter().any(|&k| Kind::from_u8(k).is_none()) {
+        return Err(bad(path, "unknown particle kind"));
+    }
+    let free_surface = take(n)?.to_vec();
+    let vecs = |b: &[u8]| -> Vec<[f64; 3]> {
+        b.chunks_exact(8 * dim)
+            .map(|c| {
+                let mut v = [0.0; 3];
+                for a in 0..dim {
+                    v[a] = f64_(&c[8 * a..8 * a + 8]);
+                }
+                v
+            })
+            .collect()
+    };
+    let pos = vecs(take(8 * dim * n)?);
+    let vel = vecs(take(8 * dim * n)?);
+    let pressure = take(8 * n)?.chunks_exact(8).map(f64_).collect();
+    if take(8)? != END {
+        return Err(bad(path, "frame does not end where it should"));
+    }
+    Ok(Frame {
+        dim,
+        step,
+        time,
+        id,
+        kind,
+        free_surface,
+        pos,
+        vel,
+        pressure,
+    })
+}
+
+fn bytes_len_bound(b: &[u8]) -> usize {
+    b.len() / 6
+}
+
+/// The whole frames of a run folder, in frame order (temporary files skipped).
+pub fn list(run_dir: &Path) -> std::io::Result<Vec<(u64, PathBuf)>> {
+    let dir = run_dir.join("frames");
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(&dir)? {
+        let e = e?;
+        let name = e.file_name().to_string_lossy().into_owned();
+        if let Some(k) = name
+            .strip_prefix("frame_")
+            .and_then(|r| r.strip_suffix(".bin"))
+        {
+            if let Ok(k) = k.parse::<u64>() {
+                out.push((k, e.path()));
+            }
+        }
+    }
+    out.sort();
+    Ok(out)
+}

@@ -1,0 +1,30 @@
+//! mps-fem: the Moving Particle Semi-implicit method (MPS) for the fluid,
+//! after Zhang, Zhao & Wan (2022), "Moving Particle Semi-implicit method
+//! coupled with Finite Element Method for hydroelastic responses of floating
+//! structures in waves". Equation numbers in the doc comments are that
+//! paper's.
+//!
+//! The fluid core: [`kernel`] (Eq. 3), [`operators`] (Eqs. 4-7, 9, 11),
+//! [`neighbours`] (background grid), [`surface`] (Eqs. 10-11),
+//! [`collision`] (Eqs. 12-13), [`pressure`] (Eq. 8 and its solver) and the
+//! fractional step in [`fluid`]. [`state`] holds the whole simulation in one
+//! value; [`case`] reads case files, [`scene`] makes their particles, [`run`]
+//! drives a run folder, [`frame`] and [`vtk`] write results.
+
+pub mod bench;
+pub mod case;
+pub mod collision;
+pub mod fluid;
+pub mod frame;
+pub mod kernel;
+pub mod neighbours;
+pub mod operators;
+pub mod particles;
+pub mod pressure;
+pub mod reduce;
+pub mod run;
+pub mod scene;
+pub mod state;
+pub mod surface;
+pub mod vector;
+pub mod vtk;

@@ -1,0 +1,267 @@
+//! Background-grid neighbour search (Section 2.1, after Marrone et al. [67]).
+//!
+//! The grid covers a fixed box (the domain) with cells of one influence radius
+//! and a one-cell pad on every side, so a particle's 3^D stencil never leaves
+//! the grid. Particles are counting-sorted by cell; the caller permutes its
+//! arrays into that order so that neighbours lie close in memory. The search
+//! then builds one full neighbour list (CSR) at the largest radius; every
+//! operator filters it by its own radius. A later MPI build owns a set of
+//! cells plus a halo of this same grid.
+
+use crate::vector::Vector;
+use rayon::prelude::*;
+
+/// A particle outside the grid's box.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OutOfDomain {
+    pub index: usize,
+}
+
+#[derive(Clone, Debug)]
+pub struct Grid<const D: usize> {
+    origin: Vector<D>,
+    cell: f64,
+    /// Cells along each axis, the pad included.
+    dims: [usize; D],
+    /// Linear offsets of the 3^D stencil.
+    stencil: Vec<isize>,
+    /// Particle indices sorted by cell (stable: equal cells keep index order).
+    pub order: Vec<u32>,
+    /// `order[cell_start[c]..cell_start[c+1]]` are the particles in cell c.
+    cell_start: Vec<u32>,
+}
+
+impl<const D: usize> Grid<D> {
+    /// A grid over the box `[lo, hi]` with cells of size `cell`.
+    pub fn new(lo: Vector<D>, hi: Vector<D>, cell: f64) -> Self {
+        let mut dims = [0usize; D];
+        for a in 0..D {
+            dims[a] = ((hi[a] - lo[a]) / cell).ceil().max(1.0) as usize + 2;
+        }
+        let origin = lo - Vector::<D>::repeat(cell);
+        let mut stencil = vec![0isize];
+        let mut stride = 1isize;
+        for d in dims.iter() {
+            let prev = stencil.clone();
+            stencil.clear();
+            for k in -1..=1 {
+                stencil.extend(prev.iter().map(|s| s + k * stride));
+            }
+            stride *= *d as isize;
+        }
+        let ncells: usize = dims.iter().product();
+        Grid {
+            origin,
+            cell,
+            dims,
+            stencil,
+            order: Vec::new(),
+            cell_start: vec![0; ncells + 1],
+        }
+    }
+
+    pub fn cell_size(&self) -> f64 {
+        self.cell
+    }
+
+    /// The lower and upper corners of the region particles may occupy.
+    pub fn bounds(&self) -> (Vector<D>, Vector<D>) {
+        let lo = self.origin + Vector::<D>::repeat(self.cell);
+        let mut hi = self.origin;
+        for a in 0..D {
+            hi[a] += (self.dims[a] - 1) as f64 * self.cell;
+        }
+        (lo, hi)
+    }
+
+    /// Linear cell of a point, or None outside the unpadded region.
+    #[inline]
+    fn cell_of(&self, p: &Vector<D>) -> Option<usize> {
+        let mut c = 0usize;
+        let mut stride = 1usize;
+        for a in 0..D {
+            let f = ((p[a] - self.origin[a]) / self.cell).floor();
+            // NaN fails both comparisons and is refused too.
+            if !(f >= 1.0 && f <= (self.dims[a] - 2) as f64) {
+                return None;
+            }
+            c += f as usize * stride;
+            stride *= self.dims[a];
+        }
+        Some(c)
+    }
+
+    /// Counting-sorts the particles by cell. Afterwards `order` lists them
+    /// cell by cell; permute the particle arrays with it and call
+    /// [`Grid::assume_sorted`], or use `order` as an indirection.
+    pub fn build(&mut self, pos: &[Vector<D>]) -> Result<(), OutOfDomain> {
+        let cells: Vec<u32> = pos
+            .par_iter()
+            .map(|p| self.cell_of(p).map(|c| c as u32).unwrap_or(u32::MAX))
+            .collect();
+        if let Some(index) = cells.iter().position(|&c| c == u32::MAX) {
+            return Err(OutOfDomain { index });
+        }
+        self.cell_start.iter_mut().for_each(|c| *c = 0);
+        for &c in &cells {
+            self.cell_start[c as usize + 1] += 1;
+        }
+        for k in 1..self.cell_start.len() {
+            self.cell_start[k] += self.cell_start[k - 1];
+        }
+        let mut next = self.cell_start.clone();
+        self.order.resize(pos.len(), 0);
+        for (i, &c) in cells.iter().enumerate() {
+            let slot = &mut next[c as usize];
+            self.order[*slot as usize] = i as u32;
+            *slot += 1;
+        }
+        Ok(())
+    }
+
+    /// After the caller permuted its arrays by `order`, index k is particle k.
+    pub fn assume_sorted(&mut self) {
+        self.order
+            .iter_mut()
+            .enumerate()
+            .for_each(|(k, o)| *o = k as u32);
+    }
+
+    /// Calls `f(j)` for every particle in the 3^D cells around point `p`
+    /// (candidates: the caller filters by distance). `p` must be in the grid.
+    #[inline]
+    pub fn for_each_candidate(&self, p: &Vector<D>, mut f: impl FnMut(usize)) {
+        let Some(c) = self.cell_of(p) else { return };
+        for s in &self.stencil {
+            let cc = (c as isize + s) as usize;
+            let (a, b) = (self.cell_start[cc], self.cell_start[cc + 1]);
+            for k in a..b {
+                f(self.order[k as usize] as usize);
+            }
+        }
+    }
+
+    /// Every particle within `radius` (<= the cell size) of point `p`, with its
+    /// offset `r_j - p` and distance.
+    pub fn for_each_near_point(
+        &self,
+        pos: &[Vector<D>],
+        p: &Vector<D>,
+        radius: f64,
+        mut f: impl FnMut(usize, Vector<D>, f64),
+    ) {
+        let r2max = radius * radius;
+        self.for_each_candidate(p, |j| {
+            let d = pos[j] - p;
+            let r2 = d.norm_squared();
+            if r2 < r2max {
+                f(j, d, r2.sqrt());
+            }
+        });
+    }
+}
+
+/// Full neighbour lists in CSR form: `list[start[i]..start[i+1]]` are the
+/// particles `j != i` within the radius of particle i, in grid order.
+#[derive(Clone, Debug, Default)]
+pub struct NeighbourList {
+    pub start: Vec<u32>,
+    pub list: Vec<u32>,
+}
+
+impl NeighbourList {
+    /// Builds the lists at `radius` (at most the grid's cell size).
+    pub fn build<const D: usize>(&mut self, grid: &Grid<D>, pos: &[Vector<D>], radius: f64) {
+        debug_assert!(radius <= grid.cell_size() * (1.0 + 1e-12));
+        let r2max = radius * radius;
+        let n = pos.len();
+        // Chunks of particles each collect their lists; joined in order, so the
+        // result does not depend on the thread count.
+        const CHUNK: usize = 1024;
+        let parts: Vec<(Vec<u32>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|c| {
+                let (a, b) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
+                let mut counts = Vec::with_capacity(b - a);
+                let mut list = Vec::new();
+                for i in a..b {
+                    let before = list.len();
+                    let pi = pos[i];
+                    grid.for_each_candidate(&pi, |j| {
+                        if j != i && (pos[j] - pi).norm_squared() < r2max {
+                            list.push(j as u32);
+                        }
+                    });
+                    counts.push((list.len() - before) as u32);
+                }
+                (counts, list)
+            })
+            .collect();
+        self.start.clear();
+        self.start.reserve(n + 1);
+        self.start.push(0);
+        self.list.clear();
+        let mut acc = 0u32;
+        for (counts, list) in &parts {
+            for c in counts {
+                acc += c;
+                self.start.push(acc);
+            }
+            self.list.extend_from_slice(list);
+        }
+    }
+
+    #[inline(always)]
+    pub fn of(&self, i: usize) -> &[u32] {
+        &self.list[self.start[i] as usize..self.start[i + 1] as usize]
+    }
+
+    pub fn bytes(&self) -> usize {
+        4 * (self.start.capacity() + self.list.capacity())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lists_match_brute_force_in_2d_and_3d() {
+        fn check<const D: usize>() {
+            let mut s = 12345u64;
+            let mut rnd = || {
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (s >> 11) as f64 / (1u64 << 53) as f64
+            };
+            let pos: Vec<Vector<D>> = (0..800)
+                .map(|_| Vector::<D>::from_fn(|_, _| rnd()))
+                .collect();
+            let r = 0.13;
+            let mut g = Grid::new(Vector::<D>::zeros(), Vector::<D>::repeat(1.0), r);
+            g.build(&pos).unwrap();
+            let mut nl = NeighbourList::default();
+            nl.build(&g, &pos, r);
+            for i in 0..pos.len() {
+                let mut mine: Vec<u32> = nl.of(i).to_vec();
+                mine.sort();
+                let brute: Vec<u32> = (0..pos.len() as u32)
+                    .filter(|&j| j as usize != i && (pos[j as usize] - pos[i]).norm() < r)
+                    .collect();
+                assert_eq!(mine, brute, "particle {i}");
+            }
+        }
+        check::<2>();
+        check::<3>();
+    }
+
+    #[test]
+    fn outside_points_are_reported() {
+        let mut g = Grid::<2>::new(Vector::<2>::zeros(), Vector::<2>::repeat(1.0), 0.1);
+        let pos = vec![Vector::<2>::new(0.5, 0.5), Vector::<2>::new(0.5, 1.5)];
+        assert_eq!(g.build(&pos), Err(OutOfDomain { index: 1 }));
+        let nan = vec![Vector::<2>::new(f64::NAN, 0.5)];
+        assert_eq!(g.build(&nan), Err(OutOfDomain { index: 0 }));
+    }
+}

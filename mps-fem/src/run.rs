@@ -1,0 +1,261 @@
+//! The run driver: steps a simulation to its end time and keeps the run
+//! folder (DESIGN.md Section 1): `case.toml`, `log.txt`, `summary.json`,
+//! `probes.csv` and `frames/`. Every file a reader may open mid-run is
+//! written whole (frames and summary by rename, CSV rows whole and flushed).
+
+use crate::frame;
+use crate::state::Simulation;
+use std::fs::{File, OpenOptions};
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// How the run ended.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Outcome {
+    Finished,
+    /// The physics stopped it (blow-up, particle out of the domain).
+    Stopped(String),
+}
+
+pub struct RunOptions {
+    pub quiet: bool,
+    /// The case text as run (written to case.toml).
+    pub case_text: String,
+    pub case_path: PathBuf,
+    pub threads: usize,
+}
+
+/// The run folder's files.
+struct RunFolder {
+    dir: PathBuf,
+    log: File,
+    probes: File,
+}
+
+impl RunFolder {
+    fn log(&mut self, line: &str) -> std::io::Result<()> {
+        writeln!(self.log, "{line}")?;
+        self.log.flush()
+    }
+}
+
+fn io_context(path: &Path, e: std::io::Error) -> std::io::Error {
+    std::io::Error::new(e.kind(), format!("{}: {e}", path.display()))
+}
+
+/// Creates the folder; refuses one that already holds a run.
+pub fn prepare_folder(dir: &Path) -> std::io::Result<()> {
+    if dir.join("summary.json").exists() || dir.join("frames").exists() {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::AlreadyExists,
+            format!(
+                "{} already holds a run; give another --out folder or remove it",
+                dir.display()
+            ),
+        ));
+    }
+    std::fs::create_dir_all(dir.join("frames")).map_err(|e| io_context(dir, e))
+}
+
+fn summary_json<const D: usize>(
+    sim: &Simulation<D>,
+    status: &str,
+    wall: f64,
+    opts: &RunOptions,
+) -> String {
+    let [f, w, d] = sim.counts();
+    let t = &sim.fluid.times;
+    let v = serde_json::json!({
+        "status": status,
+        "steps": sim.step,
+        "sim_time_s": sim.time,
+        "end_time_s": sim.end_time,
+        "wall_s": wall,
+        "particles": { "fluid": f, "wall": w, "dummy": d, "total": f + w + d },
+        "mean_ppe_iterations": sim.mean_ppe_iterations(),
+        "ppe_unconverged_steps": sim.counters.ppe_unconverged,
+        "frames": sim.counters.next_frame,
+        "dimension": D,
+        "dp": sim.fluid.params.l0,
+        "dt_last_s": sim.dt,
+        "max_courant": sim.counters.max_courant,
+        "threads": opts.threads,
+        "phase_wall_s": { "neighbours": t.neighbours, "ppe_assembly": t.ppe_assembly, "ppe_solve": t.ppe_solve, "rest": t.rest },
+        "case": opts.case_path.display().to_string(),
+    });
+    serde_json::to_string_pretty(&v).unwrap() + "\n"
+}
+
+fn write_frame<const D: usize>(
+    sim: &mut Simulation<D>,
+    folder: &mut RunFolder,
+) -> std::io::Result<()> {
+    let k = sim.counters.next_frame;
+    let path = folder.dir.join("frames").join(frame::file_name(k));
+    frame::write(&path, sim.step, sim.time, &sim.fluid.particles)
+        .map_err(|e| io_context(&path, e))?;
+    sim.counters.next_frame += 1;
+    folder.probes.flush()?;
+    Ok(())
+}
+
+fn write_probes<const D: usize>(
+    sim: &Simulation<D>,
+    folder: &mut RunFolder,
+) -> std::io::Result<()> {
+    if sim.probes.is_empty() {
+        return Ok(());
+    }
+    let mut row = format!("{:.9e}", sim.time);
+    for v in sim.probe_values() {
+        row.push_str(&format!(",{v:.6e}"));
+    }
+    row.push('\n');
+    // One write per row: a reader never sees half a row.
+    folder.probes.write_all(row.as_bytes())
+}
+
+fn hms(s: f64) -> String {
+    if !s.is_finite() {
+        return "--:--:--".into();
+    }
+    let s = s.round() as u64;
+    format!("{:02}:{:02}:{:02}", s / 3600, (s / 60) % 60, s % 60)
+}
+
+/// Runs `sim` to its end time in the (prepared) folder `dir`.
+pub fn run<const D: usize>(
+    sim: &mut Simulation<D>,
+    dir: &Path,
+    opts: &RunOptions,
+) -> std::io::Result<Outcome> {
+    let start = Instant::now();
+    frame::write_atomic(&dir.join("case.toml"), opts.case_text.as_bytes())
+        .map_err(|e| io_context(dir, e))?;
+    let log_path = dir.join("log.txt");
+    let log = OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&log_path)
+        .map_err(|e| io_context(&log_path, e))?;
+    let probes_path = dir.join("probes.csv");
+    let mut probes = File::create(&probes_path).map_err(|e| io_context(&probes_path, e))?;
+    let mut header = String::from("t");
+    for p in &sim.probes {
+        header.push(',');
+        header.push_str(&p.name);
+    }
+    header.push('\n');
+    probes.write_all(header.as_bytes())?;
+    let mut folder = RunFolder {
+        dir: dir.to_owned(),
+        log,
+        probes,
+    };
+    let [f, w, d] = sim.counts();
+    folder.log(&format!(
+        "mps-fem {} case {} | {D}D | dp {} m | particles fluid {f} wall {w} dummy {d} | dt {:e} s ({:?}) | threads {}",
+        env!("CARGO_PKG_VERSION"),
+        opts.case_path.display(),
+        sim.fluid.params.l0,
+        sim.dt,
+        sim.control,
+        opts.threads
+    ))?;
+    let summary_path = dir.join("summary.json");
+    write_probes(sim, &mut folder)?;
+    write_frame(sim, &mut folder)?;
+    frame::write_atomic(
+        &summary_path,
+        summary_json(sim, "running", 0.0, opts).as_bytes(),
+    )?;
+    let tty = std::io::stderr().is_terminal();
+    let mut last_print = Instant::now();
+    let mut warned_ppe = false;
+    let outcome = loop {
+        if sim.finished() {
+            break Outcome::Finished;
+        }
+        let rep = match sim.advance() {
+            Ok(r) => r,
+            Err(e) => {
+                let msg = format!("step {} at t = {:.6} s: {e}", sim.step + 1, sim.time);
+                folder.log(&format!("STOPPED: {msg}"))?;
+                break Outcome::Stopped(msg);
+            }
+        };
+        if !rep.ppe.converged && !warned_ppe {
+            warned_ppe = true;
+            folder.log(&format!(
+                "warning: step {}: PPE stopped at {} iterations with relative residual {:.2e} (mps.ppe_max_iterations); further misses are counted in summary.json",
+                sim.step, rep.ppe.iterations, rep.ppe.relative_residual
+            ))?;
+        }
+        if sim.step % sim.probe_every as u64 == 0 {
+            write_probes(sim, &mut folder)?;
+        }
+        if sim.frame_due() || sim.finished() {
+            write_frame(sim, &mut folder)?;
+            let wall = start.elapsed().as_secs_f64();
+            folder.log(&format!(
+                "t = {:.5} s step {} dt {:.3e} s frame {} | PPE {} it (mean {:.1}) | surface {} | max speed {:.3} m/s | wall {:.1} s",
+                sim.time,
+                sim.step,
+                sim.dt,
+                sim.counters.next_frame - 1,
+                rep.ppe.iterations,
+                sim.mean_ppe_iterations(),
+                rep.surface_particles,
+                rep.max_speed,
+                wall
+            ))?;
+            frame::write_atomic(
+                &summary_path,
+                summary_json(sim, "running", wall, opts).as_bytes(),
+            )?;
+            if !opts.quiet && !tty {
+                eprintln!(
+                    "t = {:.4}/{:.4} s, step {}, wall {:.1} s",
+                    sim.time, sim.end_time, sim.step, wall
+                );
+            }
+        }
+        if !opts.quiet && tty && last_print.elapsed().as_secs_f64() > 0.2 {
+            last_print = Instant::now();
+            let wall = start.elapsed().as_secs_f64();
+            let rate = sim.step as f64 / wall.max(1e-9);
+            let eta = (sim.end_time - sim.time) / sim.time.max(1e-12) * wall;
+            let frac = (sim.time / sim.end_time).clamp(0.0, 1.0);
+            let bar: String = (0..30)
+                .map(|k| if (k as f64) < frac * 30.0 { '#' } else { '.' })
+                .collect();
+            eprint!(
+                "\r[{bar}] t = {:.4}/{:.4} s  step {}  {:.1} steps/s  ETA {}   ",
+                sim.time,
+                sim.end_time,
+                sim.step,
+                rate,
+                hms(eta)
+            );
+        }
+    };
+    if !opts.quiet && tty {
+        eprintln!();
+    }
+    folder.probes.flush()?;
+    let wall = start.elapsed().as_secs_f64();
+    let status = match &outcome {
+        Outcome::Finished => "finished".to_string(),
+        Outcome::Stopped(m) => format!("stopped: {m}"),
+    };
+    folder.log(&format!(
+        "{status}: {} steps, {:.4} s simulated, wall {:.2} s",
+        sim.step, sim.time, wall
+    ))?;
+    frame::write_atomic(
+        &summary_path,
+        summary_json(sim, &status, wall, opts).as_bytes(),
+    )?;
+    Ok(outcome)
+}

@@ -1,0 +1,225 @@
+//! The whole simulation state in one value: the fluid, the clock, the time
+//! control, the probes and the counters. Checkpoints, restarts and
+//! determinism rest on everything living here (structures, bodies and the
+//! wave maker join it in later issues).
+
+use crate::case::{Case, CaseError};
+use crate::fluid::{Fluid, FluidParams, StepError, StepReport};
+use crate::particles::Kind;
+use crate::scene::Scene;
+use crate::vector::Vector;
+use std::path::Path;
+
+/// How dt is chosen.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub enum TimeControl {
+    Fixed(f64),
+    /// dt = courant dp / u_max, at most dt_max.
+    Courant {
+        courant: f64,
+        dt_max: f64,
+    },
+}
+
+#[derive(Clone, Debug)]
+pub struct ProbePoint<const D: usize> {
+    pub name: String,
+    pub point: Vector<D>,
+}
+
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct Counters {
+    /// Index of the next frame; frame k is written at t = k * output_interval.
+    pub next_frame: u64,
+    pub ppe_solves: u64,
+    pub ppe_iterations: u64,
+    pub ppe_unconverged: u64,
+    pub collisions: u64,
+    pub max_courant: f64,
+}
+
+#[derive(Clone, Debug)]
+pub struct Simulation<const D: usize> {
+    pub fluid: Fluid<D>,
+    pub time: f64,
+    pub step: u64,
+    /// The step the next call to [`Simulation::advance`] takes.
+    pub dt: f64,
+    pub control: TimeControl,
+    pub end_time: f64,
+    pub output_interval: f64,
+    pub probe_every: usize,
+    pub probes: Vec<ProbePoint<D>>,
+    pub counters: Counters,
+    /// Free-fall speed estimate sqrt(2 g H) + initial speed (m/s).
+    pub speed_estimate: f64,
+}
+
+fn vec_of<const D: usize>(v: &[f64]) -> Vector<D> {
+    Vector::<D>::from_fn(|a, _| v[a])
+}
+
+impl<const D: usize> Simulation<D> {
+    /// The initial state of a validated case.
+    pub fn from_case(case: &Case, path: &Path) -> Result<Self, CaseError> {
+        assert_eq!(case.simulation.dimension, D);
+        let scene = Scene::<D>::build(case, path)?;
+        let s = &case.simulation;
+        let m = &case.mps;
+        let g = vec_of::<D>(&case.gravity());
+        let params = FluidParams {
+            l0: s.dp,
+            density: case.fluid.density,
+            viscosity: case.fluid.kinematic_viscosity,
+            gravity: g,
+            gamma: m.gamma,
+            beta: m.surface_beta,
+            alpha: m.surface_alpha,
+            collision_distance: m.collision_distance,
+            collision_coefficient: m.collision_coefficient,
+            ppe_tolerance: m.ppe_tolerance,
+            ppe_max_iterations: m.ppe_max_iterations,
+            clamp_negative_pressure: m.clamp_negative_pressure,
+        };
+        let v0 = scene
+            .particles
+            .vel
+            .iter()
+            .map(|v| v.norm())
+            .fold(0.0f64, f64::max);
+        let speed_estimate = (2.0 * g.norm() * scene.fluid_height).sqrt() + v0;
+        let (control, dt) = match (s.dt, s.courant) {
+            (Some(dt), _) => {
+                let c = speed_estimate * dt / s.dp;
+                if c > m.courant_max {
+                    let limit = m.courant_max * s.dp / speed_estimate;
+                    return Err(CaseError {
+                        file: path.to_owned(),
+                        field: "simulation.dt".into(),
+                        message: format!(
+                            "dt = {dt} s gives a Courant number u dt / dp = {c:.3} with the free-fall speed \
+                             u = sqrt(2 g H) = {speed_estimate:.3} m/s, above mps.courant_max = {}: \
+                             use dt <= {limit:.3e} s ({:.0} % smaller), or `courant = 0.2` for an adaptive step",
+                            m.courant_max,
+                            100.0 * (1.0 - limit / dt)
+                        ),
+                    });
+                }
+                (TimeControl::Fixed(dt), dt)
+            }
+            (None, Some(c)) => {
+                let dt_max = s.dt_max.unwrap_or(s.output_interval.min(0.1 * s.end_time));
+                let dt = if speed_estimate > 0.0 {
+                    (c * s.dp / speed_estimate).min(dt_max)
+                } else {
+                    dt_max
+                };
+                (TimeControl::Courant { courant: c, dt_max }, dt)
+            }
+            (None, None) => unreachable!("validated"),
+        };
+        let re = m.re_density * s.dp;
+        let re_lap = case.re_laplacian() * s.dp;
+        let fluid = Fluid::new(scene.particles, params, re, re_lap, scene.lo, scene.hi);
+        Ok(Simulation {
+            fluid,
+            time: 0.0,
+            step: 0,
+            dt,
+            control,
+            end_time: s.end_time,
+            output_interval: s.output_interval,
+            probe_every: s.probe_every,
+            probes: case
+                .probes
+                .iter()
+                .map(|p| ProbePoint {
+                    name: p.name.clone(),
+                    point: vec_of::<D>(&p.point),
+                })
+                .collect(),
+            counters: Counters::default(),
+            speed_estimate,
+        })
+    }
+
+    /// Time of frame k.
+    pub fn frame_time(&self, k: u64) -> f64 {
+        k as f64 * self.output_interval
+    }
+
+    /// Is a frame due at the current time?
+    pub fn frame_due(&self) -> bool {
+        self.time >= self.frame_time(self.counters.next_frame) - 1e-9 * self.dt.max(1e-12)
+    }
+
+    pub fn finished(&self) -> bool {
+        self.time >= self.end_time - 1e-9 * self.dt
+    }
+
+    /// One step; the clock, counters and next dt follow.
+    pub fn advance(&mut self) -> Result<StepReport, StepError> {
+        // Do not step past the end time.
+        let dt = self.dt.min(self.end_time - self.time).max(1e-3 * self.dt);
+        let rep = self.fluid.step(dt)?;
+        self.time += dt;
+        self.step += 1;
+        let c = &mut self.counters;
+        c.ppe_solves += 1;
+        c.ppe_iterations += rep.ppe.iterations as u64;
+        c.ppe_unconverged += u64::from(!rep.ppe.converged);
+        c.collisions += rep.collisions as u64;
+        let courant = rep.max_speed * dt / self.fluid.params.l0;
+        c.max_courant = c.max_courant.max(courant);
+        if let TimeControl::Courant { courant, dt_max } = self.control {
+            let u = rep.max_speed.max(1e-12);
+            // Grow at most 20 % a step so a calm start cannot jump to dt_max.
+            self.dt = (courant * self.fluid.params.l0 / u)
+                .min(dt_max)
+                .min(1.2 * self.dt);
+        }
+        Ok(rep)
+    }
+
+    pub fn mean_ppe_iterations(&self) -> f64 {
+        if self.counters.ppe_solves == 0 {
+            0.0
+        } else {
+            self.counters.ppe_iterations as f64 / self.counters.ppe_solves as f64
+        }
+    }
+
+    /// Pressure at each probe (Pa).
+    pub fn probe_values(&self) -> Vec<f64> {
+        self.probes
+            .iter()
+            .map(|p| self.fluid.probe_pressure(&p.point))
+            .collect()
+    }
+
+    /// Particle counts: fluid, wall, dummy.
+    pub fn counts(&self) -> [usize; 3] {
+        let p = &self.fluid.particles;
+        [
+            p.count(Kind::Fluid),
+            p.count(Kind::Wall),
+            p.count(Kind::Dummy),
+        ]
+    }
+
+    /// Estimated peak memory of a run (bytes): particle arrays, neighbour
+    /// lists and the PPE matrix at the lattice neighbour count.
+    pub fn memory_estimate(&self) -> usize {
+        let n = self.fluid.particles.len();
+        let l0 = self.fluid.params.l0;
+        let r = self.fluid.ops.re.max(self.fluid.ops.re_lap) / l0;
+        let ball = if D == 2 {
+            std::f64::consts::PI * r * r
+        } else {
+            4.0 / 3.0 * std::f64::consts::PI * r * r * r
+        };
+        // Neighbour list (4 B) + PPE entry (12 B) per neighbour; arrays and scratch.
+        let per = ball * 16.0 + (2 * 8 * D + 18) as f64 * 2.0 + 80.0;
+        (n as f64 * per) as usize
+    }
+}
