@@ -1,2 +1,171 @@
-//! The benchmark of the fluid step (filled in below).
-pub fn run(_large: bool, _steps: usize, _dims: &[usize], _threads: usize) {}
+//! The fluid-step benchmark (`mps-fem bench`): dam-break scenes in 2D and 3D
+//! at about 1e4 and 1e5 particles (1e6 with `--large`), timed after a few
+//! warm-up steps. Prints particle-steps per second, the share of time in
+//! neighbour search, PPE assembly, PPE solve and the rest, the mean PPE
+//! iterations and the peak resident memory per particle.
+
+use crate::case::Case;
+use crate::state::Simulation;
+use std::path::Path;
+use std::time::Instant;
+
+/// A dam-break case whose particle count is near `target`: a tank of
+/// 2m x m (x m) cells, water filling its left half to 90 % of the height.
+pub fn scene_case(dim: usize, target: usize) -> Case {
+    let dp = 0.01;
+    let text = |m: usize| {
+        let w = 2.0 * m as f64 * dp;
+        let h = m as f64 * dp;
+        let (tmax, bmax) = if dim == 2 {
+            (format!("[{w}, {h}]"), format!("[{}, {}]", 0.5 * w, 0.9 * h))
+        } else {
+            (
+                format!("[{w}, {h}, {h}]"),
+                format!("[{}, {h}, {}]", 0.5 * w, 0.9 * h),
+            )
+        };
+        let zero = if dim == 2 {
+            "[0.0, 0.0]"
+        } else {
+            "[0.0, 0.0, 0.0]"
+        };
+        format!(
+            "[simulation]\ndimension = {dim}\ndp = {dp}\nend_time = 10.0\ncourant = 0.2\noutput_interval = 1.0\n\
+             [tank]\nmin = {zero}\nmax = {tmax}\nopen_top = false\n[[fluid_blocks]]\nmin = {zero}\nmax = {bmax}\n"
+        )
+    };
+    let count = |m: usize| -> usize {
+        let m = m as f64;
+        let l = 3.0;
+        if dim == 2 {
+            (0.9 * m * m + (2.0 * m + 2.0 * l) * (m + 2.0 * l) - 2.0 * m * m) as usize
+        } else {
+            (0.9 * m * m * m + (2.0 * m + 2.0 * l) * (m + 2.0 * l) * (m + 2.0 * l)
+                - 2.0 * m * m * m) as usize
+        }
+    };
+    let mut m = 4;
+    while count(m + 1) <= target {
+        m += 1;
+    }
+    Case::parse(&text(m), Path::new("<bench>")).expect("bench case is valid")
+}
+
+fn peak_rss_bytes() -> Option<usize> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: usize = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+fn reset_peak_rss() {
+    let _ = std::fs::write("/proc/self/clear_refs", "5");
+}
+
+/// One scene's figures.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct BenchRow {
+    pub dim: usize,
+    pub particles: usize,
+    pub steps: usize,
+    pub seconds_per_step: f64,
+    pub particle_steps_per_s: f64,
+    pub share_neighbours: f64,
+    pub share_ppe_assembly: f64,
+    pub share_ppe_solve: f64,
+    pub share_rest: f64,
+    pub mean_ppe_iterations: f64,
+    pub peak_bytes_per_particle: f64,
+    pub model_bytes_per_particle: f64,
+}
+
+fn bench_one<const D: usize>(target: usize, steps: usize) -> BenchRow {
+    let case = scene_case(D, target);
+    reset_peak_rss();
+    let mut sim =
+        Simulation::<D>::from_case(&case, Path::new("<bench>")).expect("bench scene builds");
+    for _ in 0..3 {
+        sim.advance().expect("bench warm-up step");
+    }
+    let t0 = sim.fluid.times;
+    let it0 = sim.counters.ppe_iterations;
+    let start = Instant::now();
+    for _ in 0..steps {
+        sim.advance().expect("bench step");
+    }
+    let wall = start.elapsed().as_secs_f64();
+    let t = sim.fluid.times;
+    let (nb, asm, sol, rest) = (
+        t.neighbours - t0.neighbours,
+        t.ppe_assembly - t0.ppe_assembly,
+        t.ppe_solve - t0.ppe_solve,
+        t.rest - t0.rest,
+    );
+    let total = (nb + asm + sol + rest).max(1e-12);
+    let n = sim.fluid.particles.len();
+    BenchRow {
+        dim: D,
+        particles: n,
+        steps,
+        seconds_per_step: wall / steps as f64,
+        particle_steps_per_s: (n * steps) as f64 / wall,
+        share_neighbours: nb / total,
+        share_ppe_assembly: asm / total,
+        share_ppe_solve: sol / total,
+        share_rest: rest / total,
+        mean_ppe_iterations: (sim.counters.ppe_iterations - it0) as f64 / steps as f64,
+        peak_bytes_per_particle: peak_rss_bytes()
+            .map(|b| b as f64 / n as f64)
+            .unwrap_or(f64::NAN),
+        model_bytes_per_particle: sim.fluid.bytes() as f64 / n as f64,
+    }
+}
+
+/// Runs the benchmark and prints a table (and JSON lines with `--json`).
+pub fn run(large: bool, steps: usize, dims: &[usize], threads: usize) -> Vec<BenchRow> {
+    let mut sizes = vec![10_000usize, 100_000];
+    if large {
+        sizes.push(1_000_000);
+    }
+    println!("mps-fem bench: dam-break scenes, {steps} timed steps after 3 warm-up steps, {threads} threads");
+    println!(
+        "{:>3} {:>9} {:>10} {:>12} {:>7} {:>7} {:>7} {:>7} {:>8} {:>10} {:>10}",
+        "dim",
+        "particles",
+        "s/step",
+        "part-step/s",
+        "neigh%",
+        "asm%",
+        "solve%",
+        "rest%",
+        "PPE it",
+        "peak B/p",
+        "model B/p"
+    );
+    let mut rows = Vec::new();
+    for &d in dims {
+        for &n in &sizes {
+            let r = if d == 2 {
+                bench_one::<2>(n, steps)
+            } else {
+                bench_one::<3>(n, steps)
+            };
+            println!(
+                "{:>3} {:>9} {:>10.4} {:>12.3e} {:>7.1} {:>7.1} {:>7.1} {:>7.1} {:>8.1} {:>10.0} {:>10.0}",
+                r.dim,
+                r.particles,
+                r.seconds_per_step,
+                r.particle_steps_per_s,
+                100.0 * r.share_neighbours,
+                100.0 * r.share_ppe_assembly,
+                100.0 * r.share_ppe_solve,
+                100.0 * r.share_rest,
+                r.mean_ppe_iterations,
+                r.peak_bytes_per_particle,
+                r.model_bytes_per_particle
+            );
+            rows.push(r);
+        }
+    }
+    rows
+}

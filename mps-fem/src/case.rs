@@ -2,6 +2,7 @@
 //! with the key's name and the keys allowed; impossible values are refused
 //! with the field's path, what is allowed and how to fix it.
 
+use crate::fluid::GradientModel;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -116,12 +117,19 @@ pub struct MpsSection {
     pub ppe_max_iterations: usize,
     #[serde(default = "yes")]
     pub clamp_negative_pressure: bool,
+    /// Pressure-gradient model: "minimum" (Koshizuka & Oka 1996, default)
+    /// or "paper" (Eq. 4 as printed); see README, design.
+    #[serde(default = "default_gradient")]
+    pub gradient: GradientModel,
     /// The largest Courant number a fixed dt may reach, from the free-fall
     /// speed estimate `sqrt(2 g H)`.
     #[serde(default = "default_courant_max")]
     pub courant_max: f64,
 }
 
+fn default_gradient() -> GradientModel {
+    GradientModel::Minimum
+}
 fn default_re() -> f64 {
     2.1
 }
@@ -166,6 +174,7 @@ impl Default for MpsSection {
             ppe_tolerance: default_ppe_tolerance(),
             ppe_max_iterations: default_ppe_max_iterations(),
             clamp_negative_pressure: true,
+            gradient: default_gradient(),
             courant_max: default_courant_max(),
         }
     }

@@ -39,6 +39,23 @@ pub struct FluidParams<const D: usize> {
     pub ppe_max_iterations: usize,
     /// Negative pressures are set to zero before the gradient.
     pub clamp_negative_pressure: bool,
+    /// Which pressure-gradient model moves the fluid.
+    pub gradient: GradientModel,
+}
+
+/// The pressure-gradient model.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GradientModel {
+    /// Eq. 4 as printed: `(p_j + p_i)`. Its `2 p_i sum r_ij W / r^2` term
+    /// pushes particles with an incomplete neighbourhood outwards with a
+    /// force that grows as 1/dp where the pressure at the surface is not
+    /// small (the dam-break toe): the surge front does not converge.
+    Paper,
+    /// Koshizuka & Oka (1996) [13]: `(p_j - p_min,i)` with `p_min,i` the
+    /// smallest pressure among i and its neighbours; exact for a linear field
+    /// on a lattice like Eq. 4, always repulsive, and convergent.
+    Minimum,
 }
 
 /// Wall-clock seconds spent in each phase, summed over steps.
@@ -79,6 +96,24 @@ impl std::fmt::Display for StepError {
             ),
         }
     }
+}
+
+/// The smallest pressure among particle i and its neighbours within `re`.
+fn min_pressure<const D: usize>(
+    i: usize,
+    pos: &[Vector<D>],
+    p: &[f64],
+    nl: &NeighbourList,
+    re: f64,
+) -> f64 {
+    let mut m = p[i];
+    for &j in nl.of(i) {
+        let j = j as usize;
+        if (pos[j] - pos[i]).norm_squared() < re * re {
+            m = m.min(p[j]);
+        }
+    }
+    m
 }
 
 /// What one step did.
@@ -354,7 +389,14 @@ impl<const D: usize> Fluid<D> {
                 .enumerate()
                 .for_each(|(i, du)| {
                     *du = if p.kind[i] == Kind::Fluid {
-                        ops.gradient(i, &p.pos, nl, p.pressure[i], |j| Some(p.pressure[j]))
+                        // Eq. 4 takes phi_i; the minimum model passes -p_min.
+                        let phi_i = match prm.gradient {
+                            GradientModel::Paper => p.pressure[i],
+                            GradientModel::Minimum => {
+                                -min_pressure(i, &p.pos, &p.pressure, nl, ops.re)
+                            }
+                        };
+                        ops.gradient(i, &p.pos, nl, phi_i, |j| Some(p.pressure[j]))
                             * (-dt / prm.density)
                     } else {
                         Vector::<D>::zeros()

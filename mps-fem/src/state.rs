@@ -80,6 +80,7 @@ impl<const D: usize> Simulation<D> {
             ppe_tolerance: m.ppe_tolerance,
             ppe_max_iterations: m.ppe_max_iterations,
             clamp_negative_pressure: m.clamp_negative_pressure,
+            gradient: m.gradient,
         };
         let v0 = scene
             .particles

@@ -1,0 +1,151 @@
+//! Bad input ends with exit code 2 and a message naming the file and field.
+
+mod common;
+use std::path::Path;
+use std::process::Command;
+
+const GOOD: &str = r#"
+[simulation]
+dimension = 2
+dp = 0.01
+end_time = 0.1
+dt = 0.001
+output_interval = 0.05
+
+[tank]
+min = [0.0, 0.0]
+max = [0.5, 0.45]
+
+[[fluid_blocks]]
+min = [0.0, 0.0]
+max = [0.5, 0.3]
+"#;
+
+/// Runs `mps-fem ARGS CASE` on case text; returns (exit code, stderr).
+fn mps_fem(args: &[&str], text: &str, dir: &Path) -> (i32, String) {
+    let path = dir.join("bad case.toml");
+    std::fs::write(&path, text).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_mps-fem"))
+        .args(args)
+        .arg(&path)
+        .args(if args[0] == "run" {
+            vec![
+                "--out".to_owned(),
+                dir.join("run").display().to_string(),
+                "--quiet".into(),
+            ]
+        } else {
+            vec![]
+        })
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn refused(text: &str, field: &str, hint: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    for cmd in ["check", "run"] {
+        let (code, err) = mps_fem(&[cmd], text, dir.path());
+        assert_eq!(code, 2, "{cmd}: exit code {code}, stderr: {err}");
+        assert!(
+            err.contains("bad case.toml"),
+            "{cmd}: message does not name the file: {err}"
+        );
+        assert!(
+            err.contains(field),
+            "{cmd}: message does not name `{field}`: {err}"
+        );
+        assert!(err.contains(hint), "{cmd}: message lacks `{hint}`: {err}");
+        assert!(
+            !dir.path().join("run/frames").exists() || cmd == "check",
+            "{cmd}: a refused case started a run"
+        );
+    }
+}
+
+#[test]
+fn the_good_case_passes_check() {
+    let dir = tempfile::tempdir().unwrap();
+    let (code, err) = mps_fem(&["check"], GOOD, dir.path());
+    assert_eq!(code, 0, "{err}");
+}
+
+#[test]
+fn a_typo_in_a_key_is_refused_with_the_key_and_the_allowed_ones() {
+    refused(
+        &GOOD.replace("dp = 0.01", "dpp = 0.01"),
+        "dpp",
+        "expected one of",
+    );
+}
+
+#[test]
+fn a_negative_dp_is_refused() {
+    refused(
+        &GOOD.replace("dp = 0.01", "dp = -0.01"),
+        "simulation.dp",
+        "positive",
+    );
+}
+
+#[test]
+fn a_dt_above_the_courant_limit_is_refused_with_the_limit() {
+    refused(
+        &GOOD.replace("dt = 0.001", "dt = 0.01"),
+        "simulation.dt",
+        "use dt <=",
+    );
+}
+
+#[test]
+fn a_fluid_block_outside_the_tank_is_refused() {
+    refused(
+        &GOOD.replace("max = [0.5, 0.3]", "max = [0.7, 0.3]"),
+        "fluid_blocks[0].max",
+        "outside the tank",
+    );
+}
+
+#[test]
+fn a_vector_of_the_wrong_length_is_refused() {
+    refused(
+        &GOOD.replace(
+            "min = [0.0, 0.0]\nmax = [0.5, 0.45]",
+            "min = [0.0, 0.0, 0.0]\nmax = [0.5, 0.45]",
+        ),
+        "tank.min",
+        "2 components",
+    );
+}
+
+#[test]
+fn a_missing_case_file_is_refused() {
+    let out = Command::new(env!("CARGO_BIN_EXE_mps-fem"))
+        .args(["check", "no/such/case.toml"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no/such/case.toml"));
+}
+
+#[test]
+fn a_run_folder_holding_a_run_is_not_overwritten() {
+    let dir = tempfile::tempdir().unwrap();
+    let (code, err) = mps_fem(
+        &["run"],
+        &GOOD.replace("end_time = 0.1", "end_time = 0.002"),
+        dir.path(),
+    );
+    assert_eq!(code, 0, "{err}");
+    let before = std::fs::read(dir.path().join("run/summary.json")).unwrap();
+    let (code, err) = mps_fem(&["run"], GOOD, dir.path());
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("already holds a run"), "{err}");
+    assert_eq!(
+        std::fs::read(dir.path().join("run/summary.json")).unwrap(),
+        before
+    );
+}

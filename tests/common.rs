@@ -1,0 +1,108 @@
+//! Helpers shared by the workspace tests: run a case into a temporary run
+//! folder through the library, read its outputs back.
+#![allow(dead_code)]
+
+use mps_fem::case::Case;
+use mps_fem::frame::{self, Frame};
+use mps_fem::run::{self, Outcome, RunOptions};
+use mps_fem::state::Simulation;
+use std::path::{Path, PathBuf};
+
+/// The repository root (tests run from the mps-fem crate folder).
+pub fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_owned()
+}
+
+/// The shared reference data folder beside the repository.
+pub fn reference(name: &str) -> PathBuf {
+    let mut p = repo().parent().unwrap().join("shared/reference").join(name);
+    if !p.exists() {
+        // CI clones the repo next to a copy of shared/.
+        p = repo().join("../shared/reference").join(name);
+    }
+    p
+}
+
+/// Reads a CSV with `#` comment lines and a header; returns header and rows.
+pub fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut lines = text
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty());
+    let header = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .map(|s| s.trim().to_owned())
+        .collect();
+    let rows = lines
+        .map(|l| {
+            l.split(',')
+                .map(|s| s.trim().parse::<f64>().unwrap())
+                .collect()
+        })
+        .collect();
+    (header, rows)
+}
+
+/// Runs a case file (with optional overrides) into `dir`.
+pub fn run_case(case_path: &Path, dir: &Path, edit: impl FnOnce(&mut Case)) -> Outcome {
+    let mut case = Case::load(case_path).unwrap();
+    edit(&mut case);
+    let text = toml::to_string(&case).unwrap();
+    let case = Case::parse(&text, case_path).unwrap();
+    run::prepare_folder(dir).unwrap();
+    let opts = RunOptions {
+        quiet: true,
+        case_text: text,
+        case_path: case_path.to_owned(),
+        threads: rayon::current_num_threads(),
+    };
+    match case.simulation.dimension {
+        2 => run::run(
+            &mut Simulation::<2>::from_case(&case, case_path).unwrap(),
+            dir,
+            &opts,
+        )
+        .unwrap(),
+        _ => run::run(
+            &mut Simulation::<3>::from_case(&case, case_path).unwrap(),
+            dir,
+            &opts,
+        )
+        .unwrap(),
+    }
+}
+
+/// All frames of a run folder, in order.
+pub fn frames(dir: &Path) -> Vec<Frame> {
+    frame::list(dir)
+        .unwrap()
+        .iter()
+        .map(|(_, p)| frame::read(p).unwrap())
+        .collect()
+}
+
+/// The surge front z (m): the largest x of a fluid particle plus half a
+/// spacing (a particle stands for a cell of width dp).
+pub fn front(f: &Frame, dp: f64) -> f64 {
+    (0..f.kind.len())
+        .filter(|&i| f.kind[i] == 0)
+        .map(|i| f.pos[i][0])
+        .fold(f64::MIN, f64::max)
+        + 0.5 * dp
+}
+
+/// Linear interpolation in a sorted (x, y) series.
+pub fn interp(series: &[(f64, f64)], x: f64) -> Option<f64> {
+    series
+        .windows(2)
+        .find(|w| w[0].0 <= x && x <= w[1].0)
+        .map(|w| {
+            let (a, b) = (w[0], w[1]);
+            a.1 + (b.1 - a.1) * (x - a.0) / (b.0 - a.0)
+        })
+}
