@@ -3,9 +3,9 @@
 //! with the experiment (two digitizations in shared/reference).
 //!
 //! Tolerances (from the issue): 2D worst error 15 %, mean 10 %; 3D worst 20 %.
-//! Measured at the default resolutions these are missed by a few percent
-//! (README: validation), as DualSPHysics 5.4 misses them (17.8 % / 10.5 %):
-//! the tolerance checks run as ignored tests, `cargo test --release -- --ignored`.
+//! Measured at the default resolution the 2D tolerance is missed (README:
+//! validation; DualSPHysics 5.4 misses it too, 17.8 % / 10.5 %): that check
+//! runs as an ignored test, `bash tests/run.sh --ignored`.
 //! The default suite checks what must hold whatever the tolerance: the front
 //! advances, stays behind the inviscid shallow-water (Ritter) front
 //! Z = 1 + 2T, keeps the fluid inside the tank, and errs by no more than the
@@ -102,7 +102,7 @@ fn dam_break_2d_front_is_physical_and_no_worse_than_measured() {
 }
 
 #[test]
-#[ignore = "validation tolerance of the issue (15 % worst, 10 % mean): missed by a few percent, see README"]
+#[ignore = "validation tolerance of the issue (15 % worst, 10 % mean): missed, see README"]
 fn dam_break_2d_front_within_issue_tolerance() {
     let (_dir, sim) = run("cases/dam-break-2d.toml");
     for (file, worst, mean) in errors(&sim) {

@@ -117,8 +117,8 @@ pub struct MpsSection {
     pub ppe_max_iterations: usize,
     #[serde(default = "yes")]
     pub clamp_negative_pressure: bool,
-    /// Pressure-gradient model: "minimum" (Koshizuka & Oka 1996, default)
-    /// or "paper" (Eq. 4 as printed); see README, design.
+    /// Pressure-gradient model: "paper" (Eq. 4 as printed, default) or
+    /// "minimum" (Koshizuka & Oka 1996); see README, design.
     #[serde(default = "default_gradient")]
     pub gradient: GradientModel,
     /// The largest Courant number a fixed dt may reach, from the free-fall
@@ -128,7 +128,7 @@ pub struct MpsSection {
 }
 
 fn default_gradient() -> GradientModel {
-    GradientModel::Minimum
+    GradientModel::Paper
 }
 fn default_re() -> f64 {
     2.1

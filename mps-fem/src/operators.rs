@@ -198,8 +198,8 @@ mod tests {
         let pos = lattice::<D>(m, l0, jitter);
         let ops = Operators::new(D, l0, 2.1 * l0, re_lap * l0);
         let mut g = Grid::new(
-            Vector::<D>::zeros(),
-            Vector::<D>::repeat(m as f64 * l0),
+            Vector::<D>::repeat(-l0),
+            Vector::<D>::repeat((m + 1) as f64 * l0),
             ops.re_lap.max(ops.re),
         );
         g.build(&pos).unwrap();
