@@ -392,7 +392,10 @@ impl Case {
             Ok(())
         };
         positive("fluid.density", self.fluid.density, "kg/m^3")?;
-        if !(self.fluid.kinematic_viscosity >= 0.0) || !self.fluid.kinematic_viscosity.is_finite() {
+        if self.fluid.kinematic_viscosity.is_nan()
+            || self.fluid.kinematic_viscosity < 0.0
+            || !self.fluid.kinematic_viscosity.is_finite()
+        {
             return Err(err(
                 "fluid.kinematic_viscosity",
                 "must be >= 0 (m^2/s; water: 1.01e-6)".into(),
@@ -432,7 +435,7 @@ impl Case {
                 format!("must lie in (0, 1) (paper: 0.8; got {})", m.surface_beta),
             ));
         }
-        if !(m.surface_alpha > 0.0) {
+        if m.surface_alpha.is_nan() || m.surface_alpha <= 0.0 {
             return Err(err(
                 "mps.surface_alpha",
                 format!("must be > 0 (paper: 0.9; got {})", m.surface_alpha),
@@ -483,7 +486,7 @@ impl Case {
             }
         }
         if let Some(t) = self.domain.top_margin {
-            if !(t >= 0.0) {
+            if t.is_nan() || t < 0.0 {
                 return Err(err("domain.top_margin", "must be >= 0 (m)".into()));
             }
         }

@@ -192,7 +192,7 @@ pub fn run<const D: usize>(
                 sim.step, rep.ppe.iterations, rep.ppe.relative_residual
             ))?;
         }
-        if sim.step % sim.probe_every as u64 == 0 {
+        if sim.step.is_multiple_of(sim.probe_every as u64) {
             write_probes(sim, &mut folder)?;
         }
         if sim.frame_due() || sim.finished() {

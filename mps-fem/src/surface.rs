@@ -11,6 +11,7 @@ use crate::vector::Vector;
 use rayon::prelude::*;
 
 /// Marks the surface particles. `n` is the number density of Eq. 9.
+#[allow(clippy::too_many_arguments)]
 pub fn detect<const D: usize>(
     ops: &Operators,
     pos: &[Vector<D>],
