@@ -58,16 +58,18 @@ fn errors(sim: &[(f64, f64)]) -> Vec<(String, f64, f64)> {
     out
 }
 
-fn run(case: &str) -> (tempfile::TempDir, Vec<(f64, f64)>) {
+fn run(case: &str) -> (tempfile::TempDir, Vec<(f64, f64)>, f64) {
     let dir = tempfile::tempdir().unwrap();
     let path = repo().join(case);
     let dp = mps_fem::case::Case::load(&path).unwrap().simulation.dp;
     assert_eq!(run_case(&path, dir.path(), |_| {}), Outcome::Finished);
     let sim = simulated_front(dir.path(), dp);
-    (dir, sim)
+    (dir, sim, dp)
 }
 
-fn physical_checks(sim: &[(f64, f64)], tank_length: f64) {
+/// `dp` is the case's spacing: a fluid particle's centre stays inside the
+/// tank, so the front (centre + dp/2) stays within dp/2 of the right wall.
+fn physical_checks(sim: &[(f64, f64)], tank_length: f64, dp: f64) {
     for w in sim.windows(2) {
         assert!(
             w[1].1 >= w[0].1 - 0.02,
@@ -82,14 +84,17 @@ fn physical_checks(sim: &[(f64, f64)], tank_length: f64) {
             "front Z = {z:.3} at T = {t:.3} beats the Ritter front {:.3}",
             1.0 + 2.0 * t
         );
-        assert!(z * L <= tank_length + 1e-9, "fluid beyond the right wall");
+        assert!(
+            z * L <= tank_length + 0.5 * dp + 1e-9,
+            "fluid beyond the right wall: Z = {z:.4} at T = {t:.3}"
+        );
     }
 }
 
 #[test]
 fn dam_break_2d_front_is_physical_and_no_worse_than_measured() {
-    let (_dir, sim) = run("cases/dam-break-2d.toml");
-    physical_checks(&sim, 4.0 * L);
+    let (_dir, sim, dp) = run("cases/dam-break-2d.toml");
+    physical_checks(&sim, 4.0 * L, dp);
     // README: measured worst 16.8 % / 15.7 %, mean 10.0 % / 11.5 % at L/dp = 40.
     for (file, worst, mean) in errors(&sim) {
         assert!(
@@ -104,7 +109,7 @@ fn dam_break_2d_front_is_physical_and_no_worse_than_measured() {
 #[test]
 #[ignore = "validation tolerance of the issue (15 % worst, 10 % mean): missed, see README"]
 fn dam_break_2d_front_within_issue_tolerance() {
-    let (_dir, sim) = run("cases/dam-break-2d.toml");
+    let (_dir, sim, _) = run("cases/dam-break-2d.toml");
     for (file, worst, mean) in errors(&sim) {
         assert!(
             worst <= 0.15 && mean <= 0.10,
@@ -117,8 +122,8 @@ fn dam_break_2d_front_within_issue_tolerance() {
 
 #[test]
 fn dam_break_3d_runs_to_its_end_with_a_physical_front() {
-    let (_dir, sim) = run("cases/dam-break-3d.toml");
-    physical_checks(&sim, 4.0 * L);
+    let (_dir, sim, dp) = run("cases/dam-break-3d.toml");
+    physical_checks(&sim, 4.0 * L, dp);
     for (file, worst, _) in errors(&sim) {
         assert!(
             worst <= 0.20,
