@@ -120,7 +120,9 @@ fn a_particle_leaving_the_domain_stops_the_run_with_a_reason_and_frames_intact()
 #[test]
 fn a_nan_pressure_stops_the_step_naming_the_particle() {
     let path = repo().join("cases/hydrostatic-2d.toml");
-    let case = Case::load(&path).unwrap();
+    let mut case = Case::load(&path).unwrap();
+    // Without viscosity the wall velocity reaches the fluid only through Eq. 5.
+    case.fluid.kinematic_viscosity = 0.0;
     let mut sim = Simulation::<2>::from_case(&case, Path::new(&path)).unwrap();
     sim.advance().unwrap();
     // A wall particle with a NaN velocity poisons its divergence (Eq. 5).
@@ -137,4 +139,26 @@ fn a_nan_pressure_stops_the_step_naming_the_particle() {
         Err(StepError::NonFinitePressure { .. }) => {}
         other => panic!("expected a NaN-pressure stop, got {other:?} (wall particle {id})"),
     }
+}
+
+#[test]
+fn a_nan_velocity_stops_the_step_naming_the_particle() {
+    let path = repo().join("cases/hydrostatic-2d.toml");
+    let case = Case::load(&path).unwrap();
+    let mut sim = Simulation::<2>::from_case(&case, Path::new(&path)).unwrap();
+    sim.advance().unwrap();
+    let f = sim
+        .fluid
+        .particles
+        .kind
+        .iter()
+        .position(|&k| k == Kind::Fluid)
+        .unwrap();
+    sim.fluid.particles.vel[f][1] = f64::INFINITY;
+    let err = sim.advance().unwrap_err();
+    assert!(
+        matches!(err, StepError::NonFinitePosition { .. }),
+        "{err:?}"
+    );
+    assert!(err.to_string().contains("NaN or infinite"), "{err}");
 }

@@ -79,6 +79,8 @@ pub enum StepError {
     },
     /// The pressure solve produced a NaN or infinite value.
     NonFinitePressure { id: u32, residual: f64 },
+    /// A particle's position turned NaN or infinite.
+    NonFinitePosition { id: u32 },
 }
 
 impl std::fmt::Display for StepError {
@@ -88,6 +90,10 @@ impl std::fmt::Display for StepError {
                 f,
                 "particle {id} left the domain: position {pos:?} is outside [{lo:?}, {hi:?}] \
                  (the flow blew up, or the domain is too small: raise [domain] top_margin)"
+            ),
+            StepError::NonFinitePosition { id } => write!(
+                f,
+                "the position of particle {id} turned NaN or infinite; the time step is probably too large"
             ),
             StepError::NonFinitePressure { id, residual } => write!(
                 f,
@@ -170,6 +176,11 @@ impl<const D: usize> Fluid<D> {
     }
 
     fn left_domain(&self, index: usize) -> StepError {
+        if !self.particles.pos[index].iter().all(|x| x.is_finite()) {
+            return StepError::NonFinitePosition {
+                id: self.particles.id[index],
+            };
+        }
         let (lo, hi) = self.grid.bounds();
         StepError::LeftDomain {
             id: self.particles.id[index],
@@ -333,7 +344,9 @@ impl<const D: usize> Fluid<D> {
         let rep = self.ppe.solve(prm.ppe_tolerance, prm.ppe_max_iterations);
         self.times.ppe_solve += t_solve.elapsed().as_secs_f64();
         let t_rest = Instant::now();
-        if let Some(k) = self.ppe.x.iter().position(|x| !x.is_finite()) {
+        let bad = (0..self.ppe.x.len())
+            .find(|&k| !self.ppe.x[k].is_finite() || !self.ppe.rhs[k].is_finite());
+        if let Some(k) = bad.or_else(|| (!rep.relative_residual.is_finite()).then_some(0)) {
             return Err(StepError::NonFinitePressure {
                 id: self.particles.id[self.ppe.particle[k] as usize],
                 residual: rep.relative_residual,
