@@ -6,7 +6,7 @@ use crate::collision;
 use crate::neighbours::{Grid, NeighbourList};
 use crate::operators::Operators;
 use crate::particles::{Kind, Particles, NO_WALL};
-use crate::pressure::{Ppe, SolveReport, NOT_UNKNOWN};
+use crate::pressure::{Ppe, PpeSolver, SolveReport, NOT_UNKNOWN};
 use crate::reduce;
 use crate::surface;
 use crate::vector::Vector;
@@ -41,6 +41,8 @@ pub struct FluidParams<const D: usize> {
     pub clamp_negative_pressure: bool,
     /// Which pressure-gradient model moves the fluid.
     pub gradient: GradientModel,
+    /// The preconditioner of the PPE's conjugate gradient.
+    pub ppe_solver: PpeSolver,
 }
 
 /// The pressure-gradient model.
@@ -56,6 +58,12 @@ pub enum GradientModel {
     /// smallest pressure among i and its neighbours; exact for a linear field
     /// on a lattice like Eq. 4, always repulsive, and convergent.
     Minimum,
+    /// `(p_j + p_i - 2 p_min,i)`: Eq. 4 shifted by the neighbourhood minimum.
+    /// Exact for a linear field on a lattice, always repulsive, keeps a
+    /// regularising term twice as strong as `Minimum`'s; converges on the
+    /// dam break like it, with a smaller hydrostatic shift.
+    #[serde(rename = "minimum-symmetric")]
+    MinimumSymmetric,
 }
 
 /// Wall-clock seconds spent in each phase, summed over steps.
@@ -160,13 +168,17 @@ impl<const D: usize> Fluid<D> {
     ) -> Self {
         let ops = Operators::new(D, params.l0, re, re_lap);
         let grid = Grid::new(lo, hi, re.max(re_lap));
+        let mut ppe = Ppe::default();
+        ppe.solver = params.ppe_solver;
+        // Finest multigrid aggregates of 2 x 2 (x 2) particles.
+        ppe.aggregate_size = 2.0 * params.l0;
         Fluid {
             particles,
             params,
             ops,
             grid,
             nl: NeighbourList::default(),
-            ppe: Ppe::default(),
+            ppe,
             times: PhaseTimes::default(),
             number_density: Vec::new(),
             index_of_id: Vec::new(),
@@ -408,6 +420,10 @@ impl<const D: usize> Fluid<D> {
                             GradientModel::Minimum => {
                                 -min_pressure(i, &p.pos, &p.pressure, nl, ops.re)
                             }
+                            GradientModel::MinimumSymmetric => {
+                                p.pressure[i]
+                                    - 2.0 * min_pressure(i, &p.pos, &p.pressure, nl, ops.re)
+                            }
                         };
                         ops.gradient(i, &p.pos, nl, phi_i, |j| Some(p.pressure[j]))
                             * (-dt / prm.density)
@@ -476,5 +492,43 @@ impl<const D: usize> Fluid<D> {
             + self.ppe.bytes()
             + self.scratch.capacity() * 8 * D
             + self.number_density.capacity() * 8
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// All three gradient models give the exact gradient of a linear pressure
+    /// field at an interior lattice point.
+    #[test]
+    fn every_gradient_model_is_exact_for_a_linear_field_on_a_lattice() {
+        let l0 = 0.01;
+        let m = 11;
+        let pos: Vec<Vector<2>> = (0..m * m)
+            .map(|k| Vector::<2>::new((k % m) as f64 * l0, (k / m) as f64 * l0))
+            .collect();
+        let ops = Operators::new(2, l0, 2.1 * l0, 4.0 * l0);
+        let mut g = Grid::new(
+            Vector::<2>::repeat(-l0),
+            Vector::<2>::repeat(m as f64 * l0),
+            4.0 * l0,
+        );
+        g.build(&pos).unwrap();
+        let mut nl = NeighbourList::default();
+        nl.build(&g, &pos, 4.0 * l0);
+        let b = Vector::<2>::new(300.0, -9810.0);
+        let p: Vec<f64> = pos.iter().map(|x| 5000.0 + b.dot(x)).collect();
+        let i = m / 2 + (m / 2) * m;
+        let pmin = min_pressure(i, &pos, &p, &nl, ops.re);
+        let brute = (0..pos.len())
+            .filter(|&j| (pos[j] - pos[i]).norm() < ops.re)
+            .map(|j| p[j])
+            .fold(f64::MAX, f64::min);
+        assert_eq!(pmin, brute);
+        for phi_i in [p[i], -pmin, p[i] - 2.0 * pmin] {
+            let grad = ops.gradient(i, &pos, &nl, phi_i, |j| Some(p[j]));
+            assert!((grad - b).norm() < 1e-9 * b.norm(), "{grad:?}");
+        }
     }
 }

@@ -17,6 +17,7 @@ pub mod collision;
 pub mod fluid;
 pub mod frame;
 pub mod kernel;
+pub mod multigrid;
 pub mod neighbours;
 pub mod operators;
 pub mod particles;

@@ -1,6 +1,7 @@
 //! The pressure Poisson equation with the mixed source term (Eq. 8), its
-//! assembly over the Laplacian model (Eq. 6) and a Jacobi-preconditioned
-//! conjugate gradient warm-started from the last pressure.
+//! assembly over the Laplacian model (Eq. 6) and a conjugate gradient
+//! warm-started from the last pressure, preconditioned by Jacobi or by the
+//! aggregation multigrid of [`crate::multigrid`].
 //!
 //! Unknowns are the fluid and wall particles that are not on the free
 //! surface; free-surface particles are Dirichlet p = 0 (Eqs. 10-11) and drop
@@ -11,6 +12,7 @@
 //! the fluid touches a free surface.
 
 use crate::kernel::weight;
+use crate::multigrid::{self, CsrRef, Multigrid};
 use crate::neighbours::NeighbourList;
 use crate::reduce;
 use crate::vector::Vector;
@@ -59,6 +61,17 @@ fn chunked2(
         .fold((0.0, 0.0), |(a, b), (x, y)| (a + x, b + y))
 }
 
+/// The preconditioner of the PPE's conjugate gradient.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PpeSolver {
+    /// Diagonal scaling.
+    #[default]
+    Jacobi,
+    /// One aggregation-multigrid K-cycle ([`crate::multigrid`]).
+    Multigrid,
+}
+
 /// The assembled system in CSR form (diagonal included), reused step to step.
 #[derive(Clone, Debug, Default)]
 pub struct Ppe {
@@ -73,6 +86,17 @@ pub struct Ppe {
     pub rhs: Vec<f64>,
     /// Solution (and warm start).
     pub x: Vec<f64>,
+    /// Preconditioner used by [`Ppe::solve`].
+    pub solver: PpeSolver,
+    /// Edge of the finest multigrid aggregates (m); 0 estimates it as twice
+    /// the mean nearest-neighbour distance.
+    pub aggregate_size: f64,
+    /// Multigrid hierarchy, rebuilt at each solve.
+    pub mg: Multigrid,
+    /// Morton key of each unknown's aggregation cell (multigrid only).
+    key: Vec<u64>,
+    /// Spatial dimension of the last assembly.
+    dim: usize,
     // CG work vectors.
     r: Vec<f64>,
     z: Vec<f64>,
@@ -141,6 +165,9 @@ impl Ppe {
         self.col.resize(nnz, 0);
         self.val.resize(nnz, 0.0);
         self.diag.resize(m, 0.0);
+        let multigrid = self.solver == PpeSolver::Multigrid;
+        // Nearest-neighbour distance per row (multigrid cell size estimate).
+        let mut near = vec![0.0; if multigrid { m } else { 0 }];
         // Fill rows in parallel: split the CSR arrays at row boundaries.
         let row_start = &self.row_start;
         let mut col_rows: Vec<&mut [u32]> = Vec::with_capacity(m);
@@ -158,41 +185,109 @@ impl Ppe {
                 v = b;
             }
         }
-        col_rows
-            .into_par_iter()
-            .zip(val_rows.into_par_iter())
-            .zip(self.diag.par_iter_mut())
-            .enumerate()
-            .for_each(|(k, ((cols, vals), diag))| {
-                let i = particle[k] as usize;
-                let pi = pos[i];
-                let mut d = 0.0;
-                let mut slot = 1;
-                for &j in nl.of(i) {
-                    let j = j as usize;
-                    if !in_laplacian(j) {
-                        continue;
-                    }
-                    let w = weight((pos[j] - pi).norm(), re_lap);
-                    d += w;
-                    let u = unknown[j];
-                    if u != NOT_UNKNOWN {
-                        cols[slot] = u;
-                        vals[slot] = -w;
-                        slot += 1;
-                    }
+        let fill = |k: usize, cols: &mut [u32], vals: &mut [f64], diag: &mut f64| -> f64 {
+            let i = particle[k] as usize;
+            let pi = pos[i];
+            let mut d = 0.0;
+            let mut slot = 1;
+            let mut rmin = f64::INFINITY;
+            for &j in nl.of(i) {
+                let j = j as usize;
+                if !in_laplacian(j) {
+                    continue;
                 }
-                // Unknown neighbours beyond re_lap were counted with w = 0.
-                for s in slot..cols.len() {
-                    cols[s] = k as u32;
-                    vals[s] = 0.0;
+                let r = (pos[j] - pi).norm();
+                rmin = rmin.min(r);
+                let w = weight(r, re_lap);
+                d += w;
+                let u = unknown[j];
+                if u != NOT_UNKNOWN {
+                    cols[slot] = u;
+                    vals[slot] = -w;
+                    slot += 1;
                 }
-                cols[0] = k as u32;
-                vals[0] = d;
-                *diag = d;
-            });
+            }
+            // Unknown neighbours beyond re_lap were counted with w = 0.
+            for s in slot..cols.len() {
+                cols[s] = k as u32;
+                vals[s] = 0.0;
+            }
+            cols[0] = k as u32;
+            vals[0] = d;
+            *diag = d;
+            rmin
+        };
+        if multigrid {
+            col_rows
+                .into_par_iter()
+                .zip(val_rows.into_par_iter())
+                .zip(self.diag.par_iter_mut())
+                .zip(near.par_iter_mut())
+                .enumerate()
+                .for_each(|(k, (((cols, vals), diag), near))| *near = fill(k, cols, vals, diag));
+        } else {
+            col_rows
+                .into_par_iter()
+                .zip(val_rows.into_par_iter())
+                .zip(self.diag.par_iter_mut())
+                .enumerate()
+                .for_each(|(k, ((cols, vals), diag))| {
+                    fill(k, cols, vals, diag);
+                });
+        }
         self.rhs = particle.par_iter().map(|&i| rhs_of(i as usize)).collect();
         self.x = particle.par_iter().map(|&i| guess(i as usize)).collect();
+        self.dim = D;
+        self.key.clear();
+        if multigrid && m > 0 {
+            self.key = Self::cell_keys(pos, particle, &near, self.aggregate_size);
+        }
+    }
+
+    /// Morton keys of the unknowns' cells on a grid of edge `size`, or of
+    /// twice the mean finite nearest-neighbour distance `near` if `size` is 0.
+    fn cell_keys<const D: usize>(
+        pos: &[Vector<D>],
+        particle: &[u32],
+        near: &[f64],
+        size: f64,
+    ) -> Vec<u64> {
+        let h = if size > 0.0 {
+            size
+        } else {
+            let fin = |k: usize| near[k].is_finite() && near[k] > 0.0;
+            let count = reduce::sum(near.len(), |k| if fin(k) { 1.0 } else { 0.0 });
+            let mean = reduce::sum(near.len(), |k| if fin(k) { near[k] } else { 0.0 }) / count;
+            if mean.is_finite() && mean > 0.0 {
+                2.0 * mean
+            } else {
+                1.0
+            }
+        };
+        let mut lo = [0.0f64; D];
+        for (a, l) in lo.iter_mut().enumerate() {
+            // Minima are exact: any reduction order gives the same value.
+            *l = particle
+                .par_iter()
+                .map(|&i| pos[i as usize][a])
+                .reduce(|| f64::INFINITY, f64::min);
+        }
+        particle
+            .par_iter()
+            .map(|&i| {
+                let p = &pos[i as usize];
+                let mut cell = [0u64; D];
+                for a in 0..D {
+                    let c = ((p[a] - lo[a]) / h).floor();
+                    cell[a] = if c > 0.0 {
+                        (c as u64).min(multigrid::MAX_CELL)
+                    } else {
+                        0
+                    };
+                }
+                multigrid::morton(&cell)
+            })
+            .collect()
     }
 
     /// `q = A p` and returns `p . q` (fused; per-chunk partial sums added
@@ -219,9 +314,17 @@ impl Ppe {
         parts.iter().sum()
     }
 
-    /// Jacobi-preconditioned CG until `|r| <= tol |b|` or `max_iter`,
-    /// starting from the warm start in `x`.
+    /// Preconditioned CG (by [`Ppe::solver`]) until `|r| <= tol |b|` or
+    /// `max_iter`, starting from the warm start in `x`.
     pub fn solve(&mut self, tol: f64, max_iter: usize) -> SolveReport {
+        match self.solver {
+            PpeSolver::Jacobi => self.solve_jacobi(tol, max_iter),
+            PpeSolver::Multigrid => self.solve_multigrid(tol, max_iter),
+        }
+    }
+
+    /// Jacobi-preconditioned CG.
+    fn solve_jacobi(&mut self, tol: f64, max_iter: usize) -> SolveReport {
         let m = self.rhs.len();
         if m == 0 {
             return SolveReport {
@@ -300,6 +403,123 @@ impl Ppe {
         }
     }
 
+    /// CG preconditioned by one multigrid cycle (flexible CG for the
+    /// nonlinear K-cycle), the hierarchy rebuilt from the current matrix.
+    fn solve_multigrid(&mut self, tol: f64, max_iter: usize) -> SolveReport {
+        let m = self.rhs.len();
+        if m == 0 {
+            return SolveReport {
+                iterations: 0,
+                relative_residual: 0.0,
+                converged: true,
+            };
+        }
+        for v in [&mut self.r, &mut self.z, &mut self.p, &mut self.q] {
+            v.resize(m, 0.0);
+        }
+        let bnorm = reduce::dot(&self.rhs, &self.rhs).sqrt();
+        if bnorm == 0.0 {
+            self.x.iter_mut().for_each(|x| *x = 0.0);
+            return SolveReport {
+                iterations: 0,
+                relative_residual: 0.0,
+                converged: true,
+            };
+        }
+        if self.key.len() != m {
+            // Assembled for Jacobi: no cells; aggregate by index instead.
+            self.key = (0..m as u64).collect();
+        }
+        let a = CsrRef {
+            row_start: &self.row_start,
+            col: &self.col,
+            val: &self.val,
+        };
+        self.mg.setup(a, &self.diag, &self.key, self.dim.max(1));
+        Self::matvec_dot(&self.row_start, &self.col, &self.val, &self.x, &mut self.q);
+        // r = b - A x.
+        let rhs = &self.rhs;
+        let q = &self.q;
+        self.r
+            .par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, rc)| {
+                for (o, rk) in rc.iter_mut().enumerate() {
+                    let k = c * CHUNK + o;
+                    *rk = rhs[k] - q[k];
+                }
+            });
+        let mut rnorm = reduce::dot(&self.r, &self.r).sqrt();
+        let mut rz = 0.0;
+        let mut alpha = 0.0;
+        let mut it = 0;
+        // The K-cycle is nonlinear: flexible (Polak-Ribiere) beta, using
+        // z.r_old = z.r + alpha z.q_old.
+        let flexible = self.mg.kcycle;
+        while rnorm > tol * bnorm && it < max_iter && rnorm.is_finite() {
+            self.mg.apply(a, &self.r, &mut self.z);
+            let (r, z, q) = (&self.r, &self.z, &self.q);
+            let (rz_new, zq) = if flexible && it > 0 {
+                let parts: Vec<(f64, f64)> = (0..m.div_ceil(CHUNK))
+                    .into_par_iter()
+                    .map(|c| {
+                        let (mut s1, mut s2) = (0.0, 0.0);
+                        for k in c * CHUNK..((c + 1) * CHUNK).min(m) {
+                            s1 += r[k] * z[k];
+                            s2 += z[k] * q[k];
+                        }
+                        (s1, s2)
+                    })
+                    .collect();
+                parts
+                    .iter()
+                    .fold((0.0, 0.0), |(a, b), (x, y)| (a + x, b + y))
+            } else {
+                (reduce::dot(r, z), 0.0)
+            };
+            let beta = if it == 0 {
+                0.0
+            } else if flexible {
+                -alpha * zq / rz
+            } else {
+                rz_new / rz
+            };
+            rz = rz_new;
+            self.p
+                .par_chunks_mut(CHUNK)
+                .zip(self.z.par_chunks(CHUNK))
+                .for_each(|(p, z)| {
+                    for (pk, zk) in p.iter_mut().zip(z) {
+                        *pk = zk + beta * *pk;
+                    }
+                });
+            let pq = Self::matvec_dot(&self.row_start, &self.col, &self.val, &self.p, &mut self.q);
+            alpha = rz / pq;
+            // x += alpha p, r -= alpha q; rr.
+            let (_, rr) = chunked2(
+                self.x
+                    .par_chunks_mut(CHUNK)
+                    .zip(self.r.par_chunks_mut(CHUNK))
+                    .zip(self.z.par_chunks_mut(CHUNK)),
+                &self.p,
+                &self.q,
+                &self.diag,
+                |(x, r, _), p, q, _| {
+                    *x += alpha * p;
+                    *r -= alpha * q;
+                },
+            );
+            rnorm = rr.sqrt();
+            it += 1;
+        }
+        let rel = rnorm / bnorm;
+        SolveReport {
+            iterations: it,
+            relative_residual: rel,
+            converged: rel <= tol,
+        }
+    }
+
     /// Bytes held by the system.
     pub fn bytes(&self) -> usize {
         4 * (self.particle.capacity()
@@ -311,6 +531,8 @@ impl Ppe {
                 + self.rhs.capacity()
                 + self.x.capacity())
             + 8 * (self.r.capacity() + self.z.capacity() + self.p.capacity() + self.q.capacity())
+            + 8 * self.key.capacity()
+            + self.mg.bytes()
     }
 }
 
@@ -318,6 +540,148 @@ impl Ppe {
 mod tests {
     use super::*;
     use crate::neighbours::Grid;
+
+    /// Particles on an `n x n` lattice of unit spacing, jittered by up to
+    /// `jitter`, with the outer row on each side Dirichlet; radius 4 as in 2D.
+    fn lattice_ppe(n: usize, jitter: f64, solver: PpeSolver) -> Ppe {
+        let mut seed = 12345u64;
+        let mut rnd = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let mut pos = Vec::with_capacity(n * n);
+        for iy in 0..n {
+            for ix in 0..n {
+                let (dx, dy) = (jitter * rnd(), jitter * rnd());
+                pos.push(Vector::<2>::new(ix as f64 + dx, iy as f64 + dy));
+            }
+        }
+        let re = 4.0;
+        let mut g = Grid::new(
+            Vector::<2>::new(-1.0, -1.0),
+            Vector::<2>::new(n as f64, n as f64),
+            re,
+        );
+        g.build(&pos).unwrap();
+        let mut nl = NeighbourList::default();
+        nl.build(&g, &pos, re);
+        let boundary = |i: usize| {
+            let (ix, iy) = (i % n, i / n);
+            ix == 0 || iy == 0 || ix == n - 1 || iy == n - 1
+        };
+        let mut ppe = Ppe {
+            solver,
+            ..Ppe::default()
+        };
+        ppe.assemble(
+            &pos,
+            &nl,
+            re,
+            |i| !boundary(i),
+            |_| true,
+            |i| 1.0 + ((i % n) as f64 * 0.3).sin(),
+            |_| 0.0,
+        );
+        ppe
+    }
+
+    fn relative_difference(a: &[f64], b: &[f64]) -> f64 {
+        let num = reduce::sum(a.len(), |k| (a[k] - b[k]).powi(2)).sqrt();
+        num / reduce::dot(b, b).sqrt()
+    }
+
+    #[test]
+    fn multigrid_matches_jacobi_and_scales_on_a_2d_lattice() {
+        let mut its = Vec::new();
+        for n in [50, 100] {
+            let mut j = lattice_ppe(n, 0.2, PpeSolver::Jacobi);
+            let mut g = lattice_ppe(n, 0.2, PpeSolver::Multigrid);
+            let rj = j.solve(1e-12, 20_000);
+            let rg = g.solve(1e-12, 1000);
+            assert!(rj.converged && rg.converged, "{rj:?} {rg:?}");
+            assert!(g.mg.levels() >= 3, "{:?}", g.mg.sizes());
+            let d = relative_difference(&g.x, &j.x);
+            assert!(d < 1e-8, "relative difference {d:e}");
+            its.push(rg.iterations);
+        }
+        println!("multigrid iterations at 48^2 and 98^2 unknowns: {its:?}");
+        // 4x the unknowns: the iteration count grows by less than 1.5x.
+        assert!((its[1] as f64) < 1.5 * its[0] as f64, "iterations {its:?}");
+    }
+
+    #[test]
+    fn multigrid_result_does_not_depend_on_the_thread_count() {
+        let run = |k: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(k)
+                .build()
+                .unwrap()
+                .install(|| {
+                    let mut g = lattice_ppe(110, 0.3, PpeSolver::Multigrid);
+                    let rep = g.solve(1e-10, 1000);
+                    (rep, g.x)
+                })
+        };
+        let (r1, x1) = run(1);
+        let (r2, x2) = run(2);
+        assert!(r1.converged, "{r1:?}");
+        assert_eq!(r1, r2);
+        assert!(x1.iter().zip(&x2).all(|(a, b)| a.to_bits() == b.to_bits()));
+    }
+
+    /// Prints Jacobi against multigrid on the benchmark's 2D scene
+    /// (`MG_N` particles, `MG_DIM` 2 or 3) after a few steps.
+    #[test]
+    #[ignore]
+    fn compare_solvers_on_bench_scene() {
+        let env = |k: &str, d: f64| {
+            std::env::var(k)
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(d)
+        };
+        let n = env("MG_N", 1e4) as usize;
+        if env("MG_DIM", 2.0) as usize == 2 {
+            compare::<2>(n);
+        } else {
+            compare::<3>(n);
+        }
+    }
+
+    fn compare<const D: usize>(n: usize) {
+        use std::time::Instant;
+        let case = crate::bench::scene_case(D, n);
+        let mut sim =
+            crate::state::Simulation::<D>::from_case(&case, std::path::Path::new("<t>")).unwrap();
+        sim.fluid.ppe.solver = PpeSolver::Multigrid;
+        for _ in 0..4 {
+            sim.advance().unwrap();
+        }
+        let mut g = sim.fluid.ppe.clone();
+        g.x.iter_mut().for_each(|x| *x = 0.0);
+        let mut j = g.clone();
+        j.solver = PpeSolver::Jacobi;
+        let t = Instant::now();
+        let rj = j.solve(1e-7, 5000);
+        println!(
+            "jacobi from 0: {rj:?} {:.4} s, m = {}",
+            t.elapsed().as_secs_f64(),
+            j.rhs.len()
+        );
+        let t = Instant::now();
+        let rg = g.solve(1e-7, 5000);
+        println!(
+            "multigrid from 0: {rg:?} {:.4} s, sizes {:?}",
+            t.elapsed().as_secs_f64(),
+            g.mg.sizes()
+        );
+        println!(
+            "relative difference {:.3e}",
+            relative_difference(&g.x, &j.x)
+        );
+    }
 
     #[test]
     fn cg_solves_a_1d_poisson_chain_with_dirichlet_ends() {
@@ -335,29 +699,43 @@ mod tests {
         g.build(&pos).unwrap();
         let mut nl = NeighbourList::default();
         nl.build(&g, &pos, 1.5);
-        let mut ppe = Ppe::default();
-        // With only nearest neighbours and W = w1: w1 (2 p_i - p_{i-1} - p_{i+1}) = 1.
-        ppe.assemble(
-            &pos,
-            &nl,
-            1.5,
-            |i| i > 0 && i < n - 1,
-            |_| true,
-            |_| 1.0,
-            |_| 0.0,
-        );
-        let rep = ppe.solve(1e-12, 1000);
-        assert!(rep.converged, "{rep:?}");
-        let w1 = weight(1.0, 1.5);
-        // Exact: p_i = i (N - i) / (2 w1) with N = n - 1.
-        for k in 0..ppe.particle.len() {
-            let i = ppe.particle[k] as f64;
-            let exact = i * ((n - 1) as f64 - i) / (2.0 * w1);
-            assert!(
-                (ppe.x[k] - exact).abs() < 1e-8 * exact,
-                "{} vs {exact}",
-                ppe.x[k]
+        // Jacobi; multigrid as one exact coarse solve and with a forced
+        // hierarchy of several levels, K-cycle and V-cycle.
+        for (solver, coarsest, kcycle) in [
+            (PpeSolver::Jacobi, 300, true),
+            (PpeSolver::Multigrid, 300, true),
+            (PpeSolver::Multigrid, 4, true),
+            (PpeSolver::Multigrid, 4, false),
+        ] {
+            let mut ppe = Ppe {
+                solver,
+                ..Ppe::default()
+            };
+            ppe.mg.coarsest = coarsest;
+            ppe.mg.kcycle = kcycle;
+            // With only nearest neighbours and W = w1: w1 (2 p_i - p_{i-1} - p_{i+1}) = 1.
+            ppe.assemble(
+                &pos,
+                &nl,
+                1.5,
+                |i| i > 0 && i < n - 1,
+                |_| true,
+                |_| 1.0,
+                |_| 0.0,
             );
+            let rep = ppe.solve(1e-12, 1000);
+            assert!(rep.converged, "{rep:?}");
+            let w1 = weight(1.0, 1.5);
+            // Exact: p_i = i (N - i) / (2 w1) with N = n - 1.
+            for k in 0..ppe.particle.len() {
+                let i = ppe.particle[k] as f64;
+                let exact = i * ((n - 1) as f64 - i) / (2.0 * w1);
+                assert!(
+                    (ppe.x[k] - exact).abs() < 1e-8 * exact,
+                    "{} vs {exact}",
+                    ppe.x[k]
+                );
+            }
         }
     }
 }

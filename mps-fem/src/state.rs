@@ -81,6 +81,7 @@ impl<const D: usize> Simulation<D> {
             ppe_max_iterations: m.ppe_max_iterations,
             clamp_negative_pressure: m.clamp_negative_pressure,
             gradient: m.gradient,
+            ppe_solver: m.ppe_solver,
         };
         let v0 = scene
             .particles

@@ -1,0 +1,630 @@
+//! Aggregation-based algebraic multigrid preconditioner for the conjugate
+//! gradient on the pressure Poisson equation (Eq. 8).
+//!
+//! Aggregates are geometric: each unknown carries the Morton key of its cell
+//! on a grid of about two particle spacings, and every coarser level merges
+//! the 2^D cells of the next-coarser grid (the key shifted right by D bits).
+//! Prolongation is piecewise constant, coarse operators are Galerkin
+//! products `A_c = P^T A P` (still symmetric M-matrices), the smoother is
+//! damped Jacobi with the same sweeps before and after the coarse
+//! correction, and the coarsest level is solved by dense Cholesky. Plain
+//! aggregation underestimates smooth errors, so the coarse correction is
+//! either over-weighted (a symmetric V-cycle, a fixed SPD preconditioner)
+//! or, by default, computed by two flexible-CG steps on each coarse level
+//! (Notay's K-cycle: iteration counts independent of the number of levels,
+//! but nonlinear, so the outer CG must be flexible). Everything is parallel over fixed row chunks with ordered sums,
+//! so the result does not depend on the thread count.
+
+use crate::reduce;
+use rayon::prelude::*;
+
+/// Rows per parallel task.
+const CHUNK: usize = 4096;
+/// Coarse rows per parallel task in the Galerkin product.
+const GALERKIN_CHUNK: usize = 512;
+/// Bits per axis in a Morton key.
+const KEY_BITS: u32 = 21;
+
+/// A borrowed CSR matrix.
+#[derive(Clone, Copy, Debug)]
+pub struct CsrRef<'a> {
+    pub row_start: &'a [u32],
+    pub col: &'a [u32],
+    pub val: &'a [f64],
+}
+
+impl CsrRef<'_> {
+    fn rows(&self) -> usize {
+        self.row_start.len().saturating_sub(1)
+    }
+}
+
+/// Morton key of an integer cell (at most 3 axes of [`KEY_BITS`] bits).
+pub fn morton(cell: &[u64]) -> u64 {
+    let d = cell.len() as u32;
+    let mut key = 0u64;
+    for b in 0..KEY_BITS {
+        for (a, &c) in cell.iter().enumerate() {
+            key |= ((c >> b) & 1) << (b * d + a as u32);
+        }
+    }
+    key
+}
+
+/// The largest cell coordinate a Morton key holds.
+pub const MAX_CELL: u64 = (1 << KEY_BITS) - 1;
+
+#[derive(Clone, Debug, Default)]
+struct Level {
+    /// This level's operator (empty on level 0: the caller's matrix is used).
+    row_start: Vec<u32>,
+    col: Vec<u32>,
+    val: Vec<f64>,
+    /// Jacobi weights `omega / a_ii`.
+    wdiag: Vec<f64>,
+    /// Morton key of each unknown's cell.
+    key: Vec<u64>,
+    /// Aggregate (unknown of the next level) of each unknown.
+    agg: Vec<u32>,
+    /// Members of aggregate c: `mem[mem_start[c]..mem_start[c + 1]]`.
+    mem_start: Vec<u32>,
+    mem: Vec<u32>,
+}
+
+/// Vectors of one level's cycle: right-hand side, solution, residual.
+#[derive(Clone, Debug, Default)]
+struct Work {
+    b: Vec<f64>,
+    x: Vec<f64>,
+    t: Vec<f64>,
+    // K-cycle vectors.
+    v1: Vec<f64>,
+    r2: Vec<f64>,
+    c2: Vec<f64>,
+    v2: Vec<f64>,
+}
+
+/// The multigrid hierarchy, rebuilt by [`Multigrid::setup`] every solve.
+#[derive(Clone, Debug)]
+pub struct Multigrid {
+    /// Jacobi damping of the smoother.
+    pub omega: f64,
+    /// Smoothing sweeps before and after the coarse correction.
+    pub sweeps: usize,
+    /// Weight of the coarse-grid correction without the K-cycle (1 = plain
+    /// Galerkin; measured best about 1.7).
+    pub over_correction: f64,
+    /// K-cycle on the coarse levels (the preconditioner is then nonlinear
+    /// and the outer CG must be flexible).
+    pub kcycle: bool,
+    /// The K-cycle takes one Krylov step only if it reduces the residual
+    /// below this fraction.
+    pub kcycle_tol: f64,
+    /// Coarsening stops at or below this many unknowns.
+    pub coarsest: usize,
+    levels: Vec<Level>,
+    work: Vec<Work>,
+    /// Dense Cholesky factor (lower, row-major) of the coarsest operator.
+    chol: Vec<f64>,
+    nc: usize,
+}
+
+impl Default for Multigrid {
+    fn default() -> Self {
+        Multigrid {
+            omega: 0.9,
+            sweeps: 1,
+            over_correction: 1.7,
+            kcycle: true,
+            kcycle_tol: 0.25,
+            coarsest: 300,
+            levels: Vec::new(),
+            work: Vec::new(),
+            chol: Vec::new(),
+            nc: 0,
+        }
+    }
+}
+
+/// `t = b - A x`.
+fn residual(a: CsrRef<'_>, x: &[f64], b: &[f64], t: &mut [f64]) {
+    t.par_chunks_mut(CHUNK).enumerate().for_each(|(c, tc)| {
+        for (o, tk) in tc.iter_mut().enumerate() {
+            let k = c * CHUNK + o;
+            let (s, e) = (a.row_start[k] as usize, a.row_start[k + 1] as usize);
+            let mut y = 0.0;
+            for q in s..e {
+                y += a.val[q] * x[a.col[q] as usize];
+            }
+            *tk = b[k] - y;
+        }
+    });
+}
+
+/// `v = A x`.
+fn matvec(a: CsrRef<'_>, x: &[f64], v: &mut [f64]) {
+    v.par_chunks_mut(CHUNK).enumerate().for_each(|(c, vc)| {
+        for (o, vk) in vc.iter_mut().enumerate() {
+            let k = c * CHUNK + o;
+            let (s, e) = (a.row_start[k] as usize, a.row_start[k + 1] as usize);
+            let mut y = 0.0;
+            for q in s..e {
+                y += a.val[q] * x[a.col[q] as usize];
+            }
+            *vk = y;
+        }
+    });
+}
+
+/// Groups unknowns by `key >> shift` (`order` sorted by key): aggregate ids
+/// follow the key order. Returns the key of each aggregate.
+fn group(lv: &mut Level, order: &[u32], shift: u32) -> Vec<u64> {
+    let n = order.len();
+    lv.agg.resize(n, 0);
+    lv.mem_start.clear();
+    let mut keys = Vec::new();
+    let mut last = u64::MAX;
+    for (k, &i) in order.iter().enumerate() {
+        let key = lv.key[i as usize] >> shift;
+        if k == 0 || key != last {
+            lv.mem_start.push(k as u32);
+            keys.push(key);
+            last = key;
+        }
+        lv.agg[i as usize] = (keys.len() - 1) as u32;
+    }
+    lv.mem_start.push(n as u32);
+    lv.mem.clear();
+    lv.mem.extend_from_slice(order);
+    keys
+}
+
+/// CSR pieces: row starts (or lengths), columns, values and diagonal.
+type CsrParts = (Vec<u32>, Vec<u32>, Vec<f64>, Vec<f64>);
+
+/// Galerkin product `P^T A P` for piecewise-constant P: the coarse CSR and
+/// its diagonal.
+fn galerkin(a: CsrRef<'_>, lv: &Level, nc: usize) -> CsrParts {
+    let parts: Vec<CsrParts> = (0..nc.div_ceil(GALERKIN_CHUNK))
+        .into_par_iter()
+        .map_init(
+            || vec![u32::MAX; nc],
+            |mark, c| {
+                let rows = c * GALERKIN_CHUNK..((c + 1) * GALERKIN_CHUNK).min(nc);
+                let mut lens = Vec::with_capacity(rows.len());
+                let mut cols: Vec<u32> = Vec::new();
+                let mut vals: Vec<f64> = Vec::new();
+                let mut diag = Vec::with_capacity(rows.len());
+                for ci in rows {
+                    let start = cols.len();
+                    let (ms, me) = (lv.mem_start[ci] as usize, lv.mem_start[ci + 1] as usize);
+                    for &i in &lv.mem[ms..me] {
+                        let i = i as usize;
+                        for q in a.row_start[i] as usize..a.row_start[i + 1] as usize {
+                            let cj = lv.agg[a.col[q] as usize] as usize;
+                            let v = a.val[q];
+                            if mark[cj] == u32::MAX {
+                                mark[cj] = (cols.len() - start) as u32;
+                                cols.push(cj as u32);
+                                vals.push(v);
+                            } else {
+                                vals[start + mark[cj] as usize] += v;
+                            }
+                        }
+                    }
+                    let mut d = 0.0;
+                    for s in start..cols.len() {
+                        let cj = cols[s] as usize;
+                        mark[cj] = u32::MAX;
+                        if cj == ci {
+                            d = vals[s];
+                        }
+                    }
+                    lens.push((cols.len() - start) as u32);
+                    diag.push(d);
+                }
+                (lens, cols, vals, diag)
+            },
+        )
+        .collect();
+    let nnz: usize = parts.iter().map(|p| p.1.len()).sum();
+    let mut row_start = Vec::with_capacity(nc + 1);
+    let mut col = Vec::with_capacity(nnz);
+    let mut val = Vec::with_capacity(nnz);
+    let mut diag = Vec::with_capacity(nc);
+    row_start.push(0u32);
+    let mut acc = 0u32;
+    for (lens, c, v, d) in parts {
+        for l in lens {
+            acc += l;
+            row_start.push(acc);
+        }
+        col.extend_from_slice(&c);
+        val.extend_from_slice(&v);
+        diag.extend_from_slice(&d);
+    }
+    (row_start, col, val, diag)
+}
+
+/// In-place dense Cholesky (lower triangle, row-major). A pivot that is not
+/// clearly positive (a floating, pure-Neumann cluster) gets a zero inverse,
+/// so that component's correction is dropped instead of blowing up.
+fn cholesky(a: &mut [f64], n: usize) {
+    for j in 0..n {
+        let mut d = a[j * n + j];
+        for k in 0..j {
+            d -= a[j * n + k] * a[j * n + k];
+        }
+        let scale = a[j * n + j].abs().max(f64::MIN_POSITIVE);
+        let ljj = if d > 1e-12 * scale { d.sqrt() } else { 0.0 };
+        a[j * n + j] = ljj;
+        let inv = if ljj > 0.0 { 1.0 / ljj } else { 0.0 };
+        for i in j + 1..n {
+            let mut s = a[i * n + j];
+            for k in 0..j {
+                s -= a[i * n + k] * a[j * n + k];
+            }
+            a[i * n + j] = s * inv;
+        }
+    }
+}
+
+fn cholesky_solve(l: &[f64], n: usize, b: &[f64], x: &mut [f64]) {
+    for i in 0..n {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= l[i * n + k] * x[k];
+        }
+        let d = l[i * n + i];
+        x[i] = if d > 0.0 { s / d } else { 0.0 };
+    }
+    for i in (0..n).rev() {
+        let mut s = x[i];
+        for k in i + 1..n {
+            s -= l[k * n + i] * x[k];
+        }
+        let d = l[i * n + i];
+        x[i] = if d > 0.0 { s / d } else { 0.0 };
+    }
+}
+
+impl Multigrid {
+    /// Number of levels, the fine one included.
+    pub fn levels(&self) -> usize {
+        self.levels.len()
+    }
+
+    /// Unknowns per level, finest first.
+    pub fn sizes(&self) -> Vec<usize> {
+        self.levels.iter().map(|l| l.wdiag.len()).collect()
+    }
+
+    /// Builds the hierarchy for the fine matrix `a` with diagonal `diag`,
+    /// whose unknown i lies in the cell of Morton key `key[i]` (cells of
+    /// about two particle spacings, D = `dim` axes interleaved).
+    pub fn setup(&mut self, a: CsrRef<'_>, diag: &[f64], key: &[u64], dim: usize) {
+        let dim = dim as u32;
+        let omega = self.omega;
+        let weights = |d: &[f64]| -> Vec<f64> {
+            d.par_iter()
+                .map(|&d| if d > 0.0 { omega / d } else { 0.0 })
+                .collect()
+        };
+        let mut levels: Vec<Level> = std::mem::take(&mut self.levels);
+        levels.truncate(1);
+        if levels.is_empty() {
+            levels.push(Level::default());
+        }
+        {
+            let l0 = &mut levels[0];
+            l0.row_start.clear();
+            l0.col.clear();
+            l0.val.clear();
+            l0.wdiag = weights(diag);
+            l0.key.clear();
+            l0.key.extend_from_slice(key);
+        }
+        let mut n = diag.len();
+        let mut first = true;
+        while n > self.coarsest && levels.len() < 24 {
+            let l = levels.len() - 1;
+            // Level 0 is in arbitrary order: sort by key. Coarser levels are
+            // numbered in key order already.
+            let order: Vec<u32> = if first {
+                let mut pairs: Vec<(u64, u32)> = levels[l]
+                    .key
+                    .par_iter()
+                    .enumerate()
+                    .map(|(i, &k)| (k, i as u32))
+                    .collect();
+                pairs.par_sort_unstable();
+                pairs.into_iter().map(|(_, i)| i).collect()
+            } else {
+                (0..n as u32).collect()
+            };
+            // The first aggregation uses the cells themselves; later ones
+            // merge 2^D cells, or more where that barely coarsens.
+            let mut shift = if first { 0 } else { dim };
+            let mut keys = group(&mut levels[l], &order, shift);
+            while keys.len() as f64 > 0.7 * n as f64 && shift < 60 {
+                shift += dim;
+                keys = group(&mut levels[l], &order, shift);
+            }
+            let nc = keys.len();
+            let (rs, c, v, d) = {
+                let lv = &levels[l];
+                let op = if l == 0 {
+                    a
+                } else {
+                    CsrRef {
+                        row_start: &lv.row_start,
+                        col: &lv.col,
+                        val: &lv.val,
+                    }
+                };
+                galerkin(op, lv, nc)
+            };
+            levels.push(Level {
+                row_start: rs,
+                col: c,
+                val: v,
+                wdiag: weights(&d),
+                key: keys,
+                ..Level::default()
+            });
+            n = nc;
+            first = false;
+        }
+        // Dense factor of the coarsest operator.
+        let last = levels.len() - 1;
+        {
+            let lv = &mut levels[last];
+            lv.agg.clear();
+            lv.mem.clear();
+            lv.mem_start.clear();
+        }
+        let nc = n;
+        self.chol.clear();
+        self.chol.resize(nc * nc, 0.0);
+        {
+            let lv = &levels[last];
+            let (rs, cl, vl): (&[u32], &[u32], &[f64]) = if last == 0 {
+                (a.row_start, a.col, a.val)
+            } else {
+                (&lv.row_start, &lv.col, &lv.val)
+            };
+            for i in 0..nc {
+                for q in rs[i] as usize..rs[i + 1] as usize {
+                    self.chol[i * nc + cl[q] as usize] += vl[q];
+                }
+            }
+        }
+        cholesky(&mut self.chol, nc);
+        self.nc = nc;
+        self.work.resize(levels.len(), Work::default());
+        for (w, lv) in self.work.iter_mut().zip(&levels) {
+            let m = lv.wdiag.len();
+            for v in [&mut w.b, &mut w.x, &mut w.t] {
+                v.clear();
+                v.resize(m, 0.0);
+            }
+            let mk = if self.kcycle { m } else { 0 };
+            for v in [&mut w.v1, &mut w.r2, &mut w.c2, &mut w.v2] {
+                v.clear();
+                v.resize(mk, 0.0);
+            }
+        }
+        self.levels = levels;
+    }
+
+    /// `z = M^-1 r`: one cycle on the fine matrix `a` (the one of setup).
+    pub fn apply(&mut self, a: CsrRef<'_>, r: &[f64], z: &mut [f64]) {
+        let mut work = std::mem::take(&mut self.work);
+        let (w0, rest) = work.split_first_mut().expect("setup before apply");
+        self.cycle(0, a, r, z, &mut w0.t, rest);
+        self.work = work;
+    }
+
+    fn op(&self, l: usize) -> CsrRef<'_> {
+        let lv = &self.levels[l];
+        CsrRef {
+            row_start: &lv.row_start,
+            col: &lv.col,
+            val: &lv.val,
+        }
+    }
+
+    fn cycle(
+        &self,
+        l: usize,
+        a: CsrRef<'_>,
+        b: &[f64],
+        x: &mut [f64],
+        t: &mut [f64],
+        deeper: &mut [Work],
+    ) {
+        if l + 1 == self.levels.len() {
+            cholesky_solve(&self.chol, self.nc, b, x);
+            return;
+        }
+        let lv = &self.levels[l];
+        debug_assert_eq!(a.rows(), b.len());
+        // Pre-smoothing from x = 0.
+        x.par_chunks_mut(CHUNK).enumerate().for_each(|(c, xc)| {
+            for (o, xk) in xc.iter_mut().enumerate() {
+                let k = c * CHUNK + o;
+                *xk = lv.wdiag[k] * b[k];
+            }
+        });
+        for _ in 1..self.sweeps {
+            self.sweep(lv, a, b, x, t);
+        }
+        residual(a, x, b, t);
+        let (next, rest) = deeper.split_first_mut().expect("work per level");
+        // Restriction: sum over each aggregate's members.
+        {
+            let t = &*t;
+            next.b
+                .par_chunks_mut(CHUNK)
+                .enumerate()
+                .for_each(|(c, bc)| {
+                    for (o, bk) in bc.iter_mut().enumerate() {
+                        let k = c * CHUNK + o;
+                        let (s, e) = (lv.mem_start[k] as usize, lv.mem_start[k + 1] as usize);
+                        let mut sum = 0.0;
+                        for &i in &lv.mem[s..e] {
+                            sum += t[i as usize];
+                        }
+                        *bk = sum;
+                    }
+                });
+        }
+        let alpha = self.coarse_correction(l + 1, next, rest);
+        // Over-weighted, piecewise-constant prolongation.
+        let xc = &next.x;
+        x.par_chunks_mut(CHUNK).enumerate().for_each(|(c, xs)| {
+            for (o, xk) in xs.iter_mut().enumerate() {
+                let k = c * CHUNK + o;
+                *xk += alpha * xc[lv.agg[k] as usize];
+            }
+        });
+        for _ in 0..self.sweeps {
+            self.sweep(lv, a, b, x, t);
+        }
+    }
+
+    /// Approximates `A_l x = b` on coarse level l (`w.b` to `w.x`) and
+    /// returns the weight of its prolongation: one cycle, over-weighted, or
+    /// with `kcycle` two flexible-CG steps preconditioned by the cycle
+    /// (Notay's K-cycle) where level l is not the coarsest.
+    fn coarse_correction(&self, l: usize, w: &mut Work, rest: &mut [Work]) -> f64 {
+        let a = self.op(l);
+        if !self.kcycle || l + 1 == self.levels.len() {
+            self.cycle(l, a, &w.b, &mut w.x, &mut w.t, rest);
+            // Exact coarsest solves are not over-weighted within a K-cycle.
+            return if self.kcycle {
+                1.0
+            } else {
+                self.over_correction
+            };
+        }
+        // c1 = B b, v1 = A c1.
+        self.cycle(l, a, &w.b, &mut w.x, &mut w.t, rest);
+        matvec(a, &w.x, &mut w.v1);
+        let rho1 = reduce::dot(&w.x, &w.v1);
+        let a1 = reduce::dot(&w.x, &w.b);
+        if rho1.is_nan() || rho1 <= 0.0 {
+            return 0.0;
+        }
+        let s1 = a1 / rho1;
+        // r2 = b - s1 v1.
+        {
+            let (b, v1) = (&w.b, &w.v1);
+            w.r2.par_chunks_mut(CHUNK).enumerate().for_each(|(c, rc)| {
+                for (o, rk) in rc.iter_mut().enumerate() {
+                    let k = c * CHUNK + o;
+                    *rk = b[k] - s1 * v1[k];
+                }
+            });
+        }
+        let rr2 = reduce::dot(&w.r2, &w.r2);
+        let bb = reduce::dot(&w.b, &w.b);
+        if rr2 <= self.kcycle_tol * self.kcycle_tol * bb {
+            w.x.par_iter_mut().for_each(|x| *x *= s1);
+            return 1.0;
+        }
+        // c2 = B r2, v2 = A c2.
+        self.cycle(l, a, &w.r2, &mut w.c2, &mut w.t, rest);
+        matvec(a, &w.c2, &mut w.v2);
+        let gamma = reduce::dot(&w.c2, &w.v1);
+        let beta = reduce::dot(&w.c2, &w.v2);
+        let a2 = reduce::dot(&w.c2, &w.r2);
+        let rho2 = beta - gamma * gamma / rho1;
+        if rho2.is_nan() || rho2 <= 0.0 {
+            w.x.par_iter_mut().for_each(|x| *x *= s1);
+            return 1.0;
+        }
+        let f1 = s1 - gamma * a2 / (rho1 * rho2);
+        let f2 = a2 / rho2;
+        let c2 = &w.c2;
+        w.x.par_chunks_mut(CHUNK).enumerate().for_each(|(c, xc)| {
+            for (o, xk) in xc.iter_mut().enumerate() {
+                let k = c * CHUNK + o;
+                *xk = f1 * *xk + f2 * c2[k];
+            }
+        });
+        1.0
+    }
+
+    /// One damped Jacobi sweep `x += omega D^-1 (b - A x)`.
+    fn sweep(&self, lv: &Level, a: CsrRef<'_>, b: &[f64], x: &mut [f64], t: &mut [f64]) {
+        residual(a, x, b, t);
+        let t = &*t;
+        x.par_chunks_mut(CHUNK).enumerate().for_each(|(c, xc)| {
+            for (o, xk) in xc.iter_mut().enumerate() {
+                let k = c * CHUNK + o;
+                *xk += lv.wdiag[k] * t[k];
+            }
+        });
+    }
+
+    /// Bytes held by the hierarchy.
+    pub fn bytes(&self) -> usize {
+        let lv: usize = self
+            .levels
+            .iter()
+            .map(|l| {
+                4 * (l.row_start.capacity()
+                    + l.col.capacity()
+                    + l.agg.capacity()
+                    + l.mem_start.capacity()
+                    + l.mem.capacity())
+                    + 8 * (l.val.capacity() + l.wdiag.capacity() + l.key.capacity())
+            })
+            .sum();
+        let wk: usize = self
+            .work
+            .iter()
+            .map(|w| {
+                8 * (w.b.capacity()
+                    + w.x.capacity()
+                    + w.t.capacity()
+                    + w.v1.capacity()
+                    + w.r2.capacity()
+                    + w.c2.capacity()
+                    + w.v2.capacity())
+            })
+            .sum();
+        lv + wk + 8 * self.chol.capacity()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn morton_keys_of_halved_cells_drop_d_bits() {
+        for cell in [[5u64, 9, 0], [1023, 7, 300], [MAX_CELL, 0, 12]] {
+            for d in 1..=3 {
+                let half: Vec<u64> = cell[..d].iter().map(|c| c / 2).collect();
+                assert_eq!(morton(&cell[..d]) >> d, morton(&half));
+            }
+        }
+    }
+
+    #[test]
+    fn dense_cholesky_solves_a_small_spd_system() {
+        let n = 3;
+        let a = [4.0, -1.0, 0.0, -1.0, 4.0, -1.0, 0.0, -1.0, 4.0];
+        let mut l = a.to_vec();
+        cholesky(&mut l, n);
+        let b = [1.0, 2.0, 3.0];
+        let mut x = [0.0; 3];
+        cholesky_solve(&l, n, &b, &mut x);
+        for i in 0..n {
+            let ax: f64 = (0..n).map(|j| a[i * n + j] * x[j]).sum();
+            assert!((ax - b[i]).abs() < 1e-12);
+        }
+    }
+}
