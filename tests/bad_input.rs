@@ -122,6 +122,24 @@ fn a_vector_of_the_wrong_length_is_refused() {
 }
 
 #[test]
+fn too_few_wall_layers_for_the_void_dirichlet_laplacian_are_refused() {
+    refused(
+        &GOOD.replace("max = [0.5, 0.45]", "max = [0.5, 0.45]\nlayers = 3"),
+        "tank.layers",
+        "at least 4",
+    );
+}
+
+#[test]
+fn an_unknown_gradient_model_is_refused_with_the_ones_allowed() {
+    refused(
+        &GOOD.replace("[tank]", "[mps]\ngradient = \"koshizuka\"\n\n[tank]"),
+        "gradient",
+        "minimum-symmetric",
+    );
+}
+
+#[test]
 fn a_missing_case_file_is_refused() {
     let out = Command::new(env!("CARGO_BIN_EXE_mps-fem"))
         .args(["check", "no/such/case.toml"])

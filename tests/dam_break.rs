@@ -95,11 +95,11 @@ fn physical_checks(sim: &[(f64, f64)], tank_length: f64, dp: f64) {
 fn dam_break_2d_front_is_physical_and_no_worse_than_measured() {
     let (_dir, sim, dp) = run("cases/dam-break-2d.toml");
     physical_checks(&sim, 4.0 * L, dp);
-    // README: measured with Eq. 4 as printed at L/dp = 40: worst 28.3 % / 21.5 %,
-    // mean 14.1 % / 16.6 % (pysph / DualSPHysics digitizations). A regression guard.
+    // README: measured at L/dp = 40 with the defaults: worst 15.8 % / 16.3 %,
+    // mean 9.7 % / 11.2 % (pysph / DualSPHysics digitizations). A regression guard.
     for (file, worst, mean) in errors(&sim) {
         assert!(
-            worst < 0.30 && mean < 0.18,
+            worst < 0.18 && mean < 0.125,
             "{file}: worst {:.1} %, mean {:.1} % regressed",
             100.0 * worst,
             100.0 * mean

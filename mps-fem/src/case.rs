@@ -118,12 +118,16 @@ pub struct MpsSection {
     pub ppe_max_iterations: usize,
     #[serde(default = "yes")]
     pub clamp_negative_pressure: bool,
-    /// Pressure-gradient model: "paper" (Eq. 4 as printed, default),
-    /// "minimum" (Koshizuka & Oka 1996) or "minimum-symmetric"; see README.
+    /// Pressure-gradient model: "minimum-symmetric" (default), "paper"
+    /// (Eq. 4 as printed) or "minimum" (Koshizuka & Oka 1996); see README.
     #[serde(default = "default_gradient")]
     pub gradient: GradientModel,
-    /// PPE preconditioner: "jacobi" (default) or "multigrid" (aggregation
-    /// K-cycle, about 10x fewer seconds per step at 1e5 particles in 2D).
+    /// Missing Laplacian neighbours (beyond a free surface) count as void
+    /// at p = 0 in the PPE; needs tank.layers >= ceil(re_laplacian).
+    #[serde(default = "yes")]
+    pub void_dirichlet: bool,
+    /// PPE preconditioner: "multigrid" (default: aggregation K-cycle, about
+    /// 10x fewer seconds per step at 1e5 particles in 2D) or "jacobi".
     #[serde(default = "default_ppe_solver")]
     pub ppe_solver: PpeSolver,
     /// The largest Courant number a fixed dt may reach, from the free-fall
@@ -133,10 +137,10 @@ pub struct MpsSection {
 }
 
 fn default_ppe_solver() -> PpeSolver {
-    PpeSolver::Jacobi
+    PpeSolver::Multigrid
 }
 fn default_gradient() -> GradientModel {
-    GradientModel::Paper
+    GradientModel::MinimumSymmetric
 }
 fn default_re() -> f64 {
     2.1
@@ -184,6 +188,7 @@ impl Default for MpsSection {
             clamp_negative_pressure: true,
             gradient: default_gradient(),
             ppe_solver: default_ppe_solver(),
+            void_dirichlet: true,
             courant_max: default_courant_max(),
         }
     }
@@ -314,12 +319,20 @@ impl Case {
         })
     }
 
-    /// Wall + dummy layers: enough that a wall particle sees a full
-    /// neighbourhood at the density radius.
+    /// The fewest wall + dummy layers: a wall particle must see a full
+    /// neighbourhood at the density radius, and at the Laplacian radius too
+    /// when missing neighbours count as void (`mps.void_dirichlet`).
+    pub fn min_layers(&self) -> usize {
+        let mut r = self.mps.re_density;
+        if self.mps.void_dirichlet {
+            r = r.max(self.re_laplacian());
+        }
+        ((r - 1e-9).ceil() as usize).max(2)
+    }
+
+    /// Wall + dummy layers: as given, or the fewest that suffice.
     pub fn layers(&self) -> usize {
-        self.tank
-            .layers
-            .unwrap_or_else(|| (self.mps.re_density - 1e-9).ceil().max(2.0) as usize)
+        self.tank.layers.unwrap_or_else(|| self.min_layers())
     }
 
     fn validate(&self, path: &Path) -> Result<(), CaseError> {
@@ -489,9 +502,20 @@ impl Case {
             }
         }
         if let Some(l) = self.tank.layers {
-            let need = (m.re_density - 1e-9).ceil() as usize;
+            let need = self.min_layers();
             if l < need {
-                return Err(err("tank.layers", format!("{l} layers leave wall particles short of neighbours: use at least {need} (ceil of mps.re_density)")));
+                return Err(err(
+                    "tank.layers",
+                    format!(
+                        "{l} layers leave wall particles short of neighbours: use at least {need} \
+                         (ceil of mps.re_density{}), or leave `layers` out",
+                        if m.void_dirichlet {
+                            " and of the Laplacian radius, as mps.void_dirichlet needs"
+                        } else {
+                            ""
+                        }
+                    ),
+                ));
             }
         }
         if let Some(t) = self.domain.top_margin {

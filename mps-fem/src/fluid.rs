@@ -43,6 +43,8 @@ pub struct FluidParams<const D: usize> {
     pub gradient: GradientModel,
     /// The preconditioner of the PPE's conjugate gradient.
     pub ppe_solver: PpeSolver,
+    /// Missing Laplacian neighbours count as void at p = 0 (see [`Ppe::void_n0`]).
+    pub void_dirichlet: bool,
 }
 
 /// The pressure-gradient model.
@@ -172,6 +174,9 @@ impl<const D: usize> Fluid<D> {
         ppe.solver = params.ppe_solver;
         // Finest multigrid aggregates of 2 x 2 (x 2) particles.
         ppe.aggregate_size = 2.0 * params.l0;
+        if params.void_dirichlet {
+            ppe.void_n0 = ops.lattice.n0_lap;
+        }
         Fluid {
             particles,
             params,

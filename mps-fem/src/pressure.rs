@@ -88,6 +88,12 @@ pub struct Ppe {
     pub x: Vec<f64>,
     /// Preconditioner used by [`Ppe::solve`].
     pub solver: PpeSolver,
+    /// When > 0 (the full-lattice n0 of the Laplacian), the Laplacian weight
+    /// a row misses against it is taken as void at p = 0: the neighbours a
+    /// particle lacks beyond a free surface are air at the Dirichlet value,
+    /// not copies of itself (which Eq. 6 summed over present neighbours
+    /// implies). Needs wall + dummy layers covering the Laplacian radius.
+    pub void_n0: f64,
     /// Edge of the finest multigrid aggregates (m); 0 estimates it as twice
     /// the mean nearest-neighbour distance.
     pub aggregate_size: f64,
@@ -185,18 +191,23 @@ impl Ppe {
                 v = b;
             }
         }
+        let void_n0 = self.void_n0;
         let fill = |k: usize, cols: &mut [u32], vals: &mut [f64], diag: &mut f64| -> f64 {
             let i = particle[k] as usize;
             let pi = pos[i];
             let mut d = 0.0;
             let mut slot = 1;
             let mut rmin = f64::INFINITY;
+            // Weight of every neighbour, dummies included, for the void term.
+            let mut d_all = 0.0;
             for &j in nl.of(i) {
                 let j = j as usize;
                 if !in_laplacian(j) {
+                    d_all += weight((pos[j] - pi).norm(), re_lap);
                     continue;
                 }
                 let r = (pos[j] - pi).norm();
+                d_all += weight(r, re_lap);
                 rmin = rmin.min(r);
                 let w = weight(r, re_lap);
                 d += w;
@@ -211,6 +222,9 @@ impl Ppe {
             for s in slot..cols.len() {
                 cols[s] = k as u32;
                 vals[s] = 0.0;
+            }
+            if void_n0 > 0.0 {
+                d += (void_n0 - d_all).max(0.0);
             }
             cols[0] = k as u32;
             vals[0] = d;
@@ -539,6 +553,42 @@ impl Ppe {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The void term fills a surface row's diagonal up to the lattice n0
+    /// (missing neighbours at p = 0) and leaves full rows alone.
+    #[test]
+    fn void_dirichlet_fills_incomplete_rows_to_the_lattice_weight() {
+        use crate::kernel::LatticeConstants;
+        use crate::neighbours::Grid;
+        let (l0, m) = (1.0, 15);
+        let re = 4.0;
+        let pos: Vec<Vector<2>> = (0..m * m)
+            .map(|k| Vector::<2>::new((k % m) as f64, (k / m) as f64) * l0)
+            .collect();
+        let mut g = Grid::new(Vector::<2>::repeat(-1.0), Vector::<2>::repeat(m as f64), re);
+        g.build(&pos).unwrap();
+        let mut nl = NeighbourList::default();
+        nl.build(&g, &pos, re);
+        let n0 = LatticeConstants::new(2, l0, 2.1, re).n0_lap;
+        let centre = m / 2 + (m / 2) * m;
+        let top = m / 2 + (m - 1) * m;
+        let diag_of = |void: bool, i: usize| {
+            let mut ppe = Ppe {
+                void_n0: if void { n0 } else { 0.0 },
+                ..Ppe::default()
+            };
+            ppe.solver = PpeSolver::Jacobi;
+            ppe.assemble(&pos, &nl, re, |_| true, |_| true, |_| 1.0, |_| 0.0);
+            ppe.diag[ppe.unknown[i] as usize]
+        };
+        assert!((diag_of(false, centre) - n0).abs() < 1e-12 * n0);
+        assert!((diag_of(true, centre) - n0).abs() < 1e-12 * n0);
+        assert!(
+            diag_of(false, top) < 0.7 * n0,
+            "a top row misses its upper half"
+        );
+        assert!((diag_of(true, top) - n0).abs() < 1e-12 * n0);
+    }
     use crate::neighbours::Grid;
 
     /// Particles on an `n x n` lattice of unit spacing, jittered by up to

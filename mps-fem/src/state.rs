@@ -82,6 +82,7 @@ impl<const D: usize> Simulation<D> {
             clamp_negative_pressure: m.clamp_negative_pressure,
             gradient: m.gradient,
             ppe_solver: m.ppe_solver,
+            void_dirichlet: m.void_dirichlet,
         };
         let v0 = scene
             .particles
