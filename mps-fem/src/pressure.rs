@@ -331,21 +331,14 @@ impl Ppe {
     /// Preconditioned CG (by [`Ppe::solver`]) until `|r| <= tol |b|` or
     /// `max_iter`, starting from the warm start in `x`.
     pub fn solve(&mut self, tol: f64, max_iter: usize) -> SolveReport {
-        match self.solver {
-            PpeSolver::Jacobi => self.solve_jacobi(tol, max_iter),
-            PpeSolver::Multigrid => self.solve_multigrid(tol, max_iter),
-        }
-    }
-
-    /// Jacobi-preconditioned CG.
-    fn solve_jacobi(&mut self, tol: f64, max_iter: usize) -> SolveReport {
+        let done = SolveReport {
+            iterations: 0,
+            relative_residual: 0.0,
+            converged: true,
+        };
         let m = self.rhs.len();
         if m == 0 {
-            return SolveReport {
-                iterations: 0,
-                relative_residual: 0.0,
-                converged: true,
-            };
+            return done;
         }
         for v in [&mut self.r, &mut self.z, &mut self.p, &mut self.q] {
             v.resize(m, 0.0);
@@ -353,12 +346,16 @@ impl Ppe {
         let bnorm = reduce::dot(&self.rhs, &self.rhs).sqrt();
         if bnorm == 0.0 {
             self.x.iter_mut().for_each(|x| *x = 0.0);
-            return SolveReport {
-                iterations: 0,
-                relative_residual: 0.0,
-                converged: true,
-            };
+            return done;
         }
+        match self.solver {
+            PpeSolver::Jacobi => self.solve_jacobi(tol, max_iter, bnorm),
+            PpeSolver::Multigrid => self.solve_multigrid(tol, max_iter, bnorm),
+        }
+    }
+
+    /// Jacobi-preconditioned CG.
+    fn solve_jacobi(&mut self, tol: f64, max_iter: usize, bnorm: f64) -> SolveReport {
         Self::matvec_dot(&self.row_start, &self.col, &self.val, &self.x, &mut self.q);
         // r = b - A x, z = r / diag, p = z; rz and rr.
         let (rz0, rr0) = chunked2(
@@ -419,27 +416,8 @@ impl Ppe {
 
     /// CG preconditioned by one multigrid cycle (flexible CG for the
     /// nonlinear K-cycle), the hierarchy rebuilt from the current matrix.
-    fn solve_multigrid(&mut self, tol: f64, max_iter: usize) -> SolveReport {
+    fn solve_multigrid(&mut self, tol: f64, max_iter: usize, bnorm: f64) -> SolveReport {
         let m = self.rhs.len();
-        if m == 0 {
-            return SolveReport {
-                iterations: 0,
-                relative_residual: 0.0,
-                converged: true,
-            };
-        }
-        for v in [&mut self.r, &mut self.z, &mut self.p, &mut self.q] {
-            v.resize(m, 0.0);
-        }
-        let bnorm = reduce::dot(&self.rhs, &self.rhs).sqrt();
-        if bnorm == 0.0 {
-            self.x.iter_mut().for_each(|x| *x = 0.0);
-            return SolveReport {
-                iterations: 0,
-                relative_residual: 0.0,
-                converged: true,
-            };
-        }
         if self.key.len() != m {
             // Assembled for Jacobi: no cells; aggregate by index instead.
             self.key = (0..m as u64).collect();
