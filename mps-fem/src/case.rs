@@ -260,6 +260,29 @@ impl std::fmt::Display for CaseError {
 
 impl std::error::Error for CaseError {}
 
+/// The dotted key (`table.key`) of the assignment on the line holding byte
+/// `at`, for messages about a value of the wrong type or an unknown variant.
+fn key_at(text: &str, at: usize) -> Option<String> {
+    let at = at.min(text.len());
+    let start = text[..at].rfind('\n').map_or(0, |k| k + 1);
+    let line = text[start..].lines().next()?;
+    let key = line
+        .split('=')
+        .next()
+        .filter(|_| line.contains('='))?
+        .trim();
+    let table = text[..start]
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('['))
+        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_owned());
+    Some(match table {
+        Some(t) => format!("{t}.{key}"),
+        None => key.to_owned(),
+    })
+}
+
 impl Case {
     /// Reads and validates a case file.
     pub fn load(path: &Path) -> Result<Case, CaseError> {
@@ -288,6 +311,7 @@ impl Case {
                 .strip_prefix("unknown field `")
                 .and_then(|r| r.split('`').next())
                 .map(str::to_owned)
+                .or_else(|| e.span().and_then(|s| key_at(text, s.start)))
                 .unwrap_or_default();
             CaseError {
                 file: path.to_owned(),
