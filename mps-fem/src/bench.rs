@@ -36,7 +36,7 @@ pub fn scene_case(dim: usize, target: usize) -> Case {
     };
     let count = |m: usize| -> usize {
         let m = m as f64;
-        let l = 3.0;
+        let l = 4.0; // wall + dummy layers of the default case
         if dim == 2 {
             (0.9 * m * m + (2.0 * m + 2.0 * l) * (m + 2.0 * l) - 2.0 * m * m) as usize
         } else {
@@ -63,10 +63,11 @@ fn reset_peak_rss() {
 }
 
 /// One scene's figures.
-#[derive(Clone, Debug, serde::Serialize)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct BenchRow {
     pub dim: usize,
     pub particles: usize,
+    pub fluid: usize,
     pub steps: usize,
     pub seconds_per_step: f64,
     pub particle_steps_per_s: f64,
@@ -79,7 +80,8 @@ pub struct BenchRow {
     pub model_bytes_per_particle: f64,
 }
 
-fn bench_one<const D: usize>(target: usize, steps: usize) -> BenchRow {
+/// One scene in this process (its peak memory is this process's).
+pub fn bench_one<const D: usize>(target: usize, steps: usize) -> BenchRow {
     let case = scene_case(D, target);
     reset_peak_rss();
     let mut sim =
@@ -89,11 +91,15 @@ fn bench_one<const D: usize>(target: usize, steps: usize) -> BenchRow {
     }
     let t0 = sim.fluid.times;
     let it0 = sim.counters.ppe_iterations;
-    let start = Instant::now();
+    // The median step: robust to a shared machine's noise.
+    let mut times = Vec::with_capacity(steps);
     for _ in 0..steps {
+        let start = Instant::now();
         sim.advance().expect("bench step");
+        times.push(start.elapsed().as_secs_f64());
     }
-    let wall = start.elapsed().as_secs_f64();
+    times.sort_by(f64::total_cmp);
+    let median = times[times.len() / 2];
     let t = sim.fluid.times;
     let (nb, asm, sol, rest) = (
         t.neighbours - t0.neighbours,
@@ -106,9 +112,10 @@ fn bench_one<const D: usize>(target: usize, steps: usize) -> BenchRow {
     BenchRow {
         dim: D,
         particles: n,
+        fluid: sim.counts()[0],
         steps,
-        seconds_per_step: wall / steps as f64,
-        particle_steps_per_s: (n * steps) as f64 / wall,
+        seconds_per_step: median,
+        particle_steps_per_s: n as f64 / median,
         share_neighbours: nb / total,
         share_ppe_assembly: asm / total,
         share_ppe_solve: sol / total,
@@ -121,19 +128,45 @@ fn bench_one<const D: usize>(target: usize, steps: usize) -> BenchRow {
     }
 }
 
+/// Runs one scene in a child process (`mps-fem bench --scene D,N`), so each
+/// scene's peak memory is its own; None if the child cannot be run.
+fn scene_in_child(dim: usize, n: usize, steps: usize, threads: usize) -> Option<BenchRow> {
+    let exe = std::env::current_exe().ok()?;
+    if exe.file_stem()?.to_str()? != "mps-fem" {
+        return None;
+    }
+    let out = std::process::Command::new(exe)
+        .args([
+            "bench",
+            "--scene",
+            &format!("{dim},{n}"),
+            "--steps",
+            &steps.to_string(),
+        ])
+        .args(["--threads", &threads.to_string()])
+        .output()
+        .ok()?;
+    if !out.status.success() {
+        return None;
+    }
+    serde_json::from_slice(&out.stdout).ok()
+}
+
 /// Runs the benchmark and prints a table (and JSON lines with `--json`).
 pub fn run(large: bool, steps: usize, dims: &[usize], threads: usize) -> Vec<BenchRow> {
     let mut sizes = vec![10_000usize, 100_000];
     if large {
         sizes.push(1_000_000);
     }
-    println!("mps-fem bench: dam-break scenes, {steps} timed steps after 3 warm-up steps, {threads} threads");
+    println!("mps-fem bench: dam-break scenes, median of {steps} timed steps after 3 warm-up steps, {threads} threads");
     println!(
-        "{:>3} {:>9} {:>10} {:>12} {:>7} {:>7} {:>7} {:>7} {:>8} {:>10} {:>10}",
+        "{:>3} {:>9} {:>8} {:>10} {:>12} {:>12} {:>7} {:>7} {:>7} {:>7} {:>7} {:>9} {:>9}",
         "dim",
         "particles",
+        "fluid",
         "s/step",
         "part-step/s",
+        "fluid-st/s",
         "neigh%",
         "asm%",
         "solve%",
@@ -145,17 +178,21 @@ pub fn run(large: bool, steps: usize, dims: &[usize], threads: usize) -> Vec<Ben
     let mut rows = Vec::new();
     for &d in dims {
         for &n in &sizes {
-            let r = if d == 2 {
-                bench_one::<2>(n, steps)
-            } else {
-                bench_one::<3>(n, steps)
-            };
+            let r = scene_in_child(d, n, steps, threads).unwrap_or_else(|| {
+                if d == 2 {
+                    bench_one::<2>(n, steps)
+                } else {
+                    bench_one::<3>(n, steps)
+                }
+            });
             println!(
-                "{:>3} {:>9} {:>10.4} {:>12.3e} {:>7.1} {:>7.1} {:>7.1} {:>7.1} {:>8.1} {:>10.0} {:>10.0}",
+                "{:>3} {:>9} {:>8} {:>10.4} {:>12.3e} {:>12.3e} {:>7.1} {:>7.1} {:>7.1} {:>7.1} {:>7.1} {:>9.0} {:>9.0}",
                 r.dim,
                 r.particles,
+                r.fluid,
                 r.seconds_per_step,
                 r.particle_steps_per_s,
+                r.fluid as f64 / r.seconds_per_step,
                 100.0 * r.share_neighbours,
                 100.0 * r.share_ppe_assembly,
                 100.0 * r.share_ppe_solve,

@@ -218,7 +218,12 @@ impl<const D: usize> Fluid<D> {
         self.grid.order = order;
         self.grid.assume_sorted();
         let radius = self.ops.re.max(self.ops.re_lap);
-        self.nl.build(&self.grid, &self.particles.pos, radius);
+        // Dummy particles only appear in other lists: they need none of their own.
+        let kind = &self.particles.kind;
+        self.nl
+            .build_for(&self.grid, &self.particles.pos, radius, |i| {
+                kind[i] != Kind::Dummy
+            });
         self.index_of_id.resize(self.particles.len(), 0);
         for (k, &id) in self.particles.id.iter().enumerate() {
             self.index_of_id[id as usize] = k as u32;

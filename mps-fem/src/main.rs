@@ -61,6 +61,9 @@ enum Command {
         /// Only these dimensions (2, 3 or both).
         #[arg(long, value_delimiter = ',', default_values_t = vec![2, 3])]
         dims: Vec<usize>,
+        /// Internal: run one scene DIM,PARTICLES and print its figures as JSON.
+        #[arg(long, value_delimiter = ',', num_args = 1, hide = true)]
+        scene: Option<Vec<usize>>,
     },
 }
 
@@ -217,9 +220,26 @@ fn main() -> ExitCode {
             threads,
             steps,
             dims,
+            scene,
         } => {
             let threads = set_threads(threads);
-            mps_fem::bench::run(large, steps, &dims, threads);
+            match scene.as_deref() {
+                Some([d, n]) => {
+                    let row = if *d == 2 {
+                        mps_fem::bench::bench_one::<2>(*n, steps)
+                    } else {
+                        mps_fem::bench::bench_one::<3>(*n, steps)
+                    };
+                    println!("{}", serde_json::to_string(&row).expect("a row serialises"));
+                }
+                Some(_) => {
+                    eprintln!("error: --scene takes DIM,PARTICLES");
+                    return ExitCode::from(2);
+                }
+                None => {
+                    mps_fem::bench::run(large, steps, &dims, threads);
+                }
+            }
             ExitCode::SUCCESS
         }
     }

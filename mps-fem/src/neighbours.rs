@@ -172,6 +172,18 @@ pub struct NeighbourList {
 impl NeighbourList {
     /// Builds the lists at `radius` (at most the grid's cell size).
     pub fn build<const D: usize>(&mut self, grid: &Grid<D>, pos: &[Vector<D>], radius: f64) {
+        self.build_for(grid, pos, radius, |_| true);
+    }
+
+    /// Builds the lists of the particles that `wanted(i)` selects (the
+    /// others get empty lists but still appear in everyone else's).
+    pub fn build_for<const D: usize>(
+        &mut self,
+        grid: &Grid<D>,
+        pos: &[Vector<D>],
+        radius: f64,
+        wanted: impl Fn(usize) -> bool + Sync,
+    ) {
         debug_assert!(radius <= grid.cell_size() * (1.0 + 1e-12));
         let r2max = radius * radius;
         let n = pos.len();
@@ -186,12 +198,14 @@ impl NeighbourList {
                 let mut list = Vec::new();
                 for i in a..b {
                     let before = list.len();
-                    let pi = pos[i];
-                    grid.for_each_candidate(&pi, |j| {
-                        if j != i && (pos[j] - pi).norm_squared() < r2max {
-                            list.push(j as u32);
-                        }
-                    });
+                    if wanted(i) {
+                        let pi = pos[i];
+                        grid.for_each_candidate(&pi, |j| {
+                            if j != i && (pos[j] - pi).norm_squared() < r2max {
+                                list.push(j as u32);
+                            }
+                        });
+                    }
                     counts.push((list.len() - before) as u32);
                 }
                 (counts, list)
@@ -200,15 +214,26 @@ impl NeighbourList {
         self.start.clear();
         self.start.reserve(n + 1);
         self.start.push(0);
-        self.list.clear();
         let mut acc = 0u32;
-        for (counts, list) in &parts {
+        for (counts, _) in &parts {
             for c in counts {
                 acc += c;
                 self.start.push(acc);
             }
-            self.list.extend_from_slice(list);
         }
+        // Copy the chunks' lists into place in parallel.
+        self.list.resize(acc as usize, 0);
+        let mut rest = self.list.as_mut_slice();
+        let mut slots: Vec<&mut [u32]> = Vec::with_capacity(parts.len());
+        for (_, list) in &parts {
+            let (a, b) = rest.split_at_mut(list.len());
+            slots.push(a);
+            rest = b;
+        }
+        slots
+            .into_par_iter()
+            .zip(parts.par_iter())
+            .for_each(|(dst, (_, src))| dst.copy_from_slice(src));
     }
 
     #[inline(always)]

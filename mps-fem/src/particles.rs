@@ -67,8 +67,13 @@ impl<const D: usize> Particles<D> {
 
     /// Reorders every array so that new index k holds old particle `order[k]`.
     pub fn permute(&mut self, order: &[u32]) {
-        fn apply<T: Copy>(v: &mut Vec<T>, order: &[u32]) {
-            let new: Vec<T> = order.iter().map(|&o| v[o as usize]).collect();
+        use rayon::prelude::*;
+        fn apply<T: Copy + Send + Sync>(v: &mut Vec<T>, order: &[u32]) {
+            let new: Vec<T> = order
+                .par_iter()
+                .with_min_len(4096)
+                .map(|&o| v[o as usize])
+                .collect();
             *v = new;
         }
         apply(&mut self.id, order);
