@@ -162,3 +162,22 @@ fn a_nan_velocity_stops_the_step_naming_the_particle() {
     );
     assert!(err.to_string().contains("NaN or infinite"), "{err}");
 }
+
+#[test]
+fn the_end_time_is_met_without_a_sliver_of_a_step() {
+    let path = repo().join("cases/hydrostatic-2d.toml");
+    let mut case = Case::load(&path).unwrap();
+    case.simulation.end_time = 0.0104;
+    let mut sim = Simulation::<2>::from_case(&case, Path::new(&path)).unwrap();
+    let mut lengths = Vec::new();
+    while !sim.finished() {
+        lengths.push(sim.step_length());
+        sim.advance().unwrap();
+    }
+    assert!((sim.time - 0.0104).abs() < 1e-12, "ended at {}", sim.time);
+    assert!(
+        lengths.iter().all(|&l| l >= 0.5 * 0.001 - 1e-15),
+        "{lengths:?}"
+    );
+    assert_eq!(lengths.len(), 11, "{lengths:?}");
+}

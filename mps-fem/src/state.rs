@@ -160,10 +160,25 @@ impl<const D: usize> Simulation<D> {
         self.time >= self.end_time - 1e-9 * self.dt
     }
 
+    /// The length of the next step: dt, except near the end time, which is
+    /// met without a sliver of a step. The number-density term of Eq. 8
+    /// scales as 1/dt^2, so a step much shorter than its predecessors would
+    /// turn a small density error into a pressure spike: the last stretch
+    /// shorter than 1.5 dt is split into two equal steps of at least dt/2.
+    pub fn step_length(&self) -> f64 {
+        let rest = self.end_time - self.time;
+        if rest <= self.dt {
+            rest.max(1e-3 * self.dt)
+        } else if rest < 1.5 * self.dt {
+            0.5 * rest
+        } else {
+            self.dt
+        }
+    }
+
     /// One step; the clock, counters and next dt follow.
     pub fn advance(&mut self) -> Result<StepReport, StepError> {
-        // Do not step past the end time.
-        let dt = self.dt.min(self.end_time - self.time).max(1e-3 * self.dt);
+        let dt = self.step_length();
         let rep = self.fluid.step(dt)?;
         self.time += dt;
         self.step += 1;
