@@ -34,7 +34,7 @@ pub fn file_name(k: u64) -> String {
     format!("frame_{k:06}.bin")
 }
 
-/// Writes the particles in id order; `index_of_id` maps an id to its index.
+/// Writes the particles in id order (ids are 0..n).
 pub fn write<const D: usize>(
     path: &Path,
     step: u64,
@@ -134,8 +134,12 @@ pub fn read(path: &Path) -> std::io::Result<Frame> {
     let step = u64_(take(8)?);
     let time = f64_(take(8)?);
     let n = u64_(take(8)?) as usize;
-    if n > bytes_len_bound(&bytes) {
-        return Err(bad(path, "particle count larger than the file"));
+    // Each particle takes id, kind, flag, position, velocity and pressure.
+    if n.saturating_mul(6 + 8 * (2 * dim + 1)) > bytes.len() {
+        return Err(bad(
+            path,
+            "particle count larger than the file: truncated frame",
+        ));
     }
     let id = take(4 * n)?.chunks_exact(4).map(u32_).collect();
     let kind: Vec<u8> = take(n)?.to_vec();
@@ -171,10 +175,6 @@ pub fn read(path: &Path) -> std::io::Result<Frame> {
         vel,
         pressure,
     })
-}
-
-fn bytes_len_bound(b: &[u8]) -> usize {
-    b.len() / 6
 }
 
 /// The whole frames of a run folder, in frame order (temporary files skipped).

@@ -452,20 +452,7 @@ impl Ppe {
             self.mg.apply(a, &self.r, &mut self.z);
             let (r, z, q) = (&self.r, &self.z, &self.q);
             let (rz_new, zq) = if flexible && it > 0 {
-                let parts: Vec<(f64, f64)> = (0..m.div_ceil(CHUNK))
-                    .into_par_iter()
-                    .map(|c| {
-                        let (mut s1, mut s2) = (0.0, 0.0);
-                        for k in c * CHUNK..((c + 1) * CHUNK).min(m) {
-                            s1 += r[k] * z[k];
-                            s2 += z[k] * q[k];
-                        }
-                        (s1, s2)
-                    })
-                    .collect();
-                parts
-                    .iter()
-                    .fold((0.0, 0.0), |(a, b), (x, y)| (a + x, b + y))
+                reduce::sum2(m, |k| (r[k] * z[k], z[k] * q[k]))
             } else {
                 (reduce::dot(r, z), 0.0)
             };
