@@ -59,10 +59,17 @@ fn errors(sim: &[(f64, f64)]) -> Vec<(String, f64, f64)> {
 }
 
 fn run(case: &str) -> (tempfile::TempDir, Vec<(f64, f64)>, f64) {
+    run_with(case, |_| {})
+}
+
+fn run_with(
+    case: &str,
+    edit: impl FnOnce(&mut mps_fem::case::Case),
+) -> (tempfile::TempDir, Vec<(f64, f64)>, f64) {
     let dir = tempfile::tempdir().unwrap();
     let path = repo().join(case);
     let dp = mps_fem::case::Case::load(&path).unwrap().simulation.dp;
-    assert_eq!(run_case(&path, dir.path(), |_| {}), Outcome::Finished);
+    assert_eq!(run_case(&path, dir.path(), edit), Outcome::Finished);
     let sim = simulated_front(dir.path(), dp);
     (dir, sim, dp)
 }
@@ -105,6 +112,26 @@ fn dam_break_2d_front_is_physical_and_no_worse_than_measured() {
             100.0 * mean
         );
     }
+}
+
+/// The front must not hang on solver round-off: Eq. 4 as printed turned
+/// 28 % into 40 % or a blow-up when only the PCG preconditioner changed.
+/// Tolerance: 0.02 in Z (about 0.8 dp), against fronts that agree to a few
+/// thousandths when the physics is robust.
+#[test]
+fn dam_break_2d_front_does_not_depend_on_the_pressure_solver() {
+    let (_a, mg, _) = run("cases/dam-break-2d.toml");
+    let (_b, jacobi, _) = run_with("cases/dam-break-2d.toml", |c| {
+        c.mps.ppe_solver = mps_fem::pressure::PpeSolver::Jacobi
+    });
+    assert_eq!(mg.len(), jacobi.len());
+    let worst = mg
+        .iter()
+        .zip(&jacobi)
+        .map(|(a, b)| (a.1 - b.1).abs())
+        .fold(0.0, f64::max);
+    println!("largest front difference, multigrid vs Jacobi: dZ = {worst:.4}");
+    assert!(worst < 0.02, "fronts differ by dZ = {worst:.4}");
 }
 
 #[test]

@@ -181,3 +181,51 @@ fn the_end_time_is_met_without_a_sliver_of_a_step() {
     );
     assert_eq!(lengths.len(), 11, "{lengths:?}");
 }
+
+/// The result does not depend on the thread count (deterministic reductions,
+/// stable sorts): README's claim, which checkpoints and restarts rely on.
+#[test]
+fn one_and_two_threads_give_bitwise_identical_states() {
+    let path = repo().join("cases/dam-break-2d.toml");
+    let case = Case::load(&path).unwrap();
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut sim = Simulation::<2>::from_case(&case, Path::new(&path)).unwrap();
+            for _ in 0..40 {
+                sim.advance().unwrap();
+            }
+            let p = &sim.fluid.particles;
+            (
+                sim.time,
+                p.id.clone(),
+                p.pos.clone(),
+                p.vel.clone(),
+                p.pressure.clone(),
+            )
+        })
+    };
+    let (a, b) = (run(1), run(2));
+    assert_eq!(a.0.to_bits(), b.0.to_bits());
+    assert_eq!(a.1, b.1);
+    for k in 0..a.2.len() {
+        assert!(
+            a.2[k]
+                .iter()
+                .zip(b.2[k].iter())
+                .all(|(x, y)| x.to_bits() == y.to_bits()),
+            "position {k}"
+        );
+        assert!(
+            a.3[k]
+                .iter()
+                .zip(b.3[k].iter())
+                .all(|(x, y)| x.to_bits() == y.to_bits()),
+            "velocity {k}"
+        );
+        assert_eq!(a.4[k].to_bits(), b.4[k].to_bits(), "pressure {k}");
+    }
+}
