@@ -167,3 +167,131 @@ fn a_run_folder_holding_a_run_is_not_overwritten() {
         before
     );
 }
+
+/// A structure-only case: a cantilever (issue 3's bad-input checks).
+const BEAM: &str = r#"
+[simulation]
+dimension = 2
+dt = 1e-4
+end_time = 1e-3
+output_interval = 5e-4
+
+[[bodies]]
+name = "plate"
+kind = "beam"
+motion = "fixed"
+position = [0.0, 0.0]
+constraints = "clamped-first"
+
+[bodies.beam]
+length = 1.0
+elements = 10
+area = 0.01
+second_moment = 8.3e-6
+density = 7850.0
+youngs_modulus = 2.1e11
+"#;
+
+#[test]
+fn the_good_beam_case_passes_check_and_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let (code, err) = mps_fem(&["check"], BEAM, dir.path());
+    assert_eq!(code, 0, "{err}");
+    let (code, err) = mps_fem(&["run"], BEAM, dir.path());
+    assert_eq!(code, 0, "{err}");
+    for f in ["bodies.csv", "nodes.csv", "frames/structure_000000.json"] {
+        assert!(dir.path().join("run").join(f).exists(), "no {f}");
+    }
+}
+
+#[test]
+fn a_beam_table_with_a_negative_area_is_refused_naming_the_body() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("beam.csv"),
+        "# dp = 0.025\nx,area,mass_per_length,second_moment,centroid_z\n0.0,0.01,78.5,8.3e-6,0.0\n0.5,-0.01,78.5,8.3e-6,0.0\n1.0,0.01,78.5,8.3e-6,0.0\n",
+    )
+    .unwrap();
+    let text = BEAM.replace(
+        "length = 1.0\nelements = 10\narea = 0.01\nsecond_moment = 8.3e-6\ndensity = 7850.0\n",
+        "table = \"beam.csv\"\n",
+    );
+    for cmd in ["check", "run"] {
+        let (code, err) = mps_fem(&[cmd], &text, dir.path());
+        assert_eq!(code, 2, "{cmd}: {err}");
+        for part in [
+            "bad case.toml",
+            "bodies[0].beam.table",
+            "plate",
+            "beam.csv:4",
+            "area",
+            "negative",
+        ] {
+            assert!(err.contains(part), "{cmd}: no `{part}` in: {err}");
+        }
+    }
+    assert!(!dir.path().join("run/frames").exists());
+}
+
+#[test]
+fn a_zero_volume_solid_element_is_refused_naming_the_body() {
+    let text = r#"
+[simulation]
+dimension = 3
+dt = 1e-4
+end_time = 1e-3
+output_interval = 5e-4
+
+[[bodies]]
+name = "box"
+kind = "solid"
+motion = "fixed"
+position = [0.0, 0.0, 0.0]
+constraints = "clamped-first"
+
+[bodies.solid]
+min = [0.0, 0.0, 0.0]
+max = [1.0, 0.1, 0.0]
+cells = [4, 1, 1]
+youngs_modulus = 1e6
+poisson_ratio = 0.3
+density = 600.0
+"#;
+    refused(text, "bodies[0].solid", "box");
+}
+
+#[test]
+fn a_structure_without_supports_is_refused_as_singular() {
+    refused(
+        &BEAM.replace("constraints = \"clamped-first\"", "constraints = \"none\""),
+        "bodies[0].constraints",
+        "singular",
+    );
+    // One pinned end leaves the rotation about it: still singular.
+    let text = BEAM.replace(
+        "constraints = \"clamped-first\"",
+        "constraints = \"none\"\nsupports = [{ node = 0, dofs = [\"ux\", \"uy\"] }]",
+    );
+    refused(&text, "bodies[0].constraints", "rotation");
+}
+
+#[test]
+fn bodies_with_fluid_are_refused_until_the_coupling_exists() {
+    let text = format!(
+        "{GOOD}\n{}",
+        BEAM.split("[[bodies]]")
+            .nth(1)
+            .map(|b| format!("[[bodies]]{b}"))
+            .unwrap()
+    );
+    refused(&text, "bodies", "coupling");
+}
+
+#[test]
+fn an_unknown_constraint_is_refused_with_the_ones_allowed() {
+    refused(
+        &BEAM.replace("\"clamped-first\"", "\"clamped\""),
+        "constraints",
+        "pinned-ends",
+    );
+}

@@ -60,6 +60,7 @@ pub fn run_case(case_path: &Path, dir: &Path, edit: impl FnOnce(&mut Case)) -> O
         case_text: text,
         case_path: case_path.to_owned(),
         threads: rayon::current_num_threads(),
+        all_nodes: false,
     };
     match case.simulation.dimension {
         2 => run::run(

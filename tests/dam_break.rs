@@ -68,7 +68,7 @@ fn run_with(
 ) -> (tempfile::TempDir, Vec<(f64, f64)>, f64) {
     let dir = tempfile::tempdir().unwrap();
     let path = repo().join(case);
-    let dp = mps_fem::case::Case::load(&path).unwrap().simulation.dp;
+    let dp = mps_fem::case::Case::load(&path).unwrap().dp();
     assert_eq!(run_case(&path, dir.path(), edit), Outcome::Finished);
     let sim = simulated_front(dir.path(), dp);
     (dir, sim, dp)

@@ -127,14 +127,14 @@ fn a_nan_pressure_stops_the_step_naming_the_particle() {
     sim.advance().unwrap();
     // A wall particle with a NaN velocity poisons its divergence (Eq. 5).
     let w = sim
-        .fluid
+        .fluid()
         .particles
         .kind
         .iter()
         .position(|&k| k == Kind::Wall)
         .unwrap();
-    let id = sim.fluid.particles.id[w];
-    sim.fluid.particles.vel[w][0] = f64::NAN;
+    let id = sim.fluid().particles.id[w];
+    sim.fluid_mut().particles.vel[w][0] = f64::NAN;
     match sim.advance() {
         Err(StepError::NonFinitePressure { .. }) => {}
         other => panic!("expected a NaN-pressure stop, got {other:?} (wall particle {id})"),
@@ -148,13 +148,13 @@ fn a_nan_velocity_stops_the_step_naming_the_particle() {
     let mut sim = Simulation::<2>::from_case(&case, Path::new(&path)).unwrap();
     sim.advance().unwrap();
     let f = sim
-        .fluid
+        .fluid()
         .particles
         .kind
         .iter()
         .position(|&k| k == Kind::Fluid)
         .unwrap();
-    sim.fluid.particles.vel[f][1] = f64::INFINITY;
+    sim.fluid_mut().particles.vel[f][1] = f64::INFINITY;
     let err = sim.advance().unwrap_err();
     assert!(
         matches!(err, StepError::NonFinitePosition { .. }),
@@ -198,7 +198,7 @@ fn one_and_two_threads_give_bitwise_identical_states() {
             for _ in 0..40 {
                 sim.advance().unwrap();
             }
-            let p = &sim.fluid.particles;
+            let p = &sim.fluid().particles;
             (
                 sim.time,
                 p.id.clone(),

@@ -89,7 +89,7 @@ pub fn bench_one<const D: usize>(target: usize, steps: usize) -> BenchRow {
     for _ in 0..3 {
         sim.advance().expect("bench warm-up step");
     }
-    let t0 = sim.fluid.times;
+    let t0 = sim.fluid().times;
     let it0 = sim.counters.ppe_iterations;
     // The median step: robust to a shared machine's noise.
     let mut times = Vec::with_capacity(steps);
@@ -100,7 +100,7 @@ pub fn bench_one<const D: usize>(target: usize, steps: usize) -> BenchRow {
     }
     times.sort_by(f64::total_cmp);
     let median = times[times.len() / 2];
-    let t = sim.fluid.times;
+    let t = sim.fluid().times;
     let (nb, asm, sol, rest) = (
         t.neighbours - t0.neighbours,
         t.ppe_assembly - t0.ppe_assembly,
@@ -108,7 +108,7 @@ pub fn bench_one<const D: usize>(target: usize, steps: usize) -> BenchRow {
         t.rest - t0.rest,
     );
     let total = (nb + asm + sol + rest).max(1e-12);
-    let n = sim.fluid.particles.len();
+    let n = sim.fluid().particles.len();
     BenchRow {
         dim: D,
         particles: n,
@@ -124,7 +124,7 @@ pub fn bench_one<const D: usize>(target: usize, steps: usize) -> BenchRow {
         peak_bytes_per_particle: peak_rss_bytes()
             .map(|b| b as f64 / n as f64)
             .unwrap_or(f64::NAN),
-        model_bytes_per_particle: sim.fluid.bytes() as f64 / n as f64,
+        model_bytes_per_particle: sim.fluid().bytes() as f64 / n as f64,
     }
 }
 
@@ -203,6 +203,141 @@ pub fn run(large: bool, steps: usize, dims: &[usize], threads: usize) -> Vec<Ben
             );
             rows.push(r);
         }
+    }
+    rows
+}
+
+/// Timings of one structural model: the factorisation once, then a step.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct StructureBenchRow {
+    pub model: String,
+    pub dofs: usize,
+    pub factorise_s: f64,
+    pub median_step_s: f64,
+    pub bicgstab_step_s: f64,
+}
+
+/// The structural steps the coupled runs take: the paper's 40 x 4 x 10
+/// hexahedral box (Section 4.1) and a 112-element 3D ship beam (Section
+/// 4.2.3), each with frame inertial loads and a load change every step.
+pub fn bench_structures(steps: usize) -> Vec<StructureBenchRow> {
+    use crate::beam::{Beam, BeamSection, BeamTheory, MassModel};
+    use crate::body::{BodyLoads, Constraints, Elastic, ElasticModel, FrameState, NodalLoad};
+    use crate::hexahedron::{HexMaterial, HexMesh, Solid};
+    use crate::newmark::{LinearSolver, NewmarkParams};
+    use nalgebra::{Matrix3, Vector3};
+    let hex = ElasticModel::Solid(Solid {
+        mesh: HexMesh::block([0.0; 3], [0.4, 0.04, 0.1], [40, 4, 10]),
+        material: HexMaterial {
+            youngs_modulus: 1e6,
+            poisson_ratio: 0.3,
+            density: 625.0,
+        },
+        mass: MassModel::Consistent,
+    });
+    let section = BeamSection {
+        x: 0.0,
+        area: 0.05,
+        mass_per_length: 87.0,
+        second_moment: 1e-4,
+        centroid_z: 0.0,
+        second_moment_lateral: Some(3e-4),
+        torsion_constant: None,
+        shear_area: None,
+    };
+    let ship = ElasticModel::Beam(
+        Beam::uniform(
+            3,
+            3.05,
+            112,
+            &section,
+            2e9,
+            2e9 / 2.6,
+            BeamTheory::EulerBernoulli,
+            MassModel::Consistent,
+        )
+        .expect("bench beam builds"),
+    );
+    let mut rows = Vec::new();
+    for (name, model) in [("hex box 40x4x10", hex), ("ship beam 112 el.", ship)] {
+        let mut times = [0.0; 3];
+        for (k, solver) in [LinearSolver::Cholesky, LinearSolver::Bicgstab]
+            .into_iter()
+            .enumerate()
+        {
+            let t0 = Instant::now();
+            let mut e = Elastic::new(
+                name,
+                model.clone(),
+                Constraints::PinnedEnds,
+                &[],
+                Vector3::zeros(),
+                (0.0, 1e-4),
+                NewmarkParams::default(),
+                solver,
+                5e-4,
+            )
+            .expect("bench structure builds");
+            if k == 0 {
+                times[0] = t0.elapsed().as_secs_f64();
+            }
+            let last = model.n_nodes() - 1;
+            let mut loads = BodyLoads {
+                gravity: Vector3::new(0.0, 0.0, -9.81),
+                ..Default::default()
+            };
+            let mut step_times = Vec::with_capacity(steps);
+            let n = if solver == LinearSolver::Cholesky {
+                steps
+            } else {
+                steps.min(5)
+            };
+            for s in 0..n {
+                loads.nodal = vec![NodalLoad {
+                    node: last,
+                    force: Vector3::new(0.0, 0.0, 10.0 * (s as f64 * 0.1).sin()),
+                    moment: Vector3::zeros(),
+                    from: 0.0,
+                    until: f64::INFINITY,
+                }];
+                let frame = FrameState {
+                    rotation: Matrix3::identity(),
+                    acceleration: Vector3::new(0.0, 0.0, 0.1),
+                    angular_acceleration: Vector3::new(0.0, 0.01, 0.0),
+                    omega: Vector3::new(0.0, 0.05, 0.0),
+                };
+                let t = Instant::now();
+                e.step(&frame, &loads, s as f64 * 5e-4)
+                    .expect("bench structure steps");
+                step_times.push(t.elapsed().as_secs_f64());
+            }
+            step_times.sort_by(f64::total_cmp);
+            times[1 + k] = step_times[step_times.len() / 2];
+        }
+        rows.push(StructureBenchRow {
+            model: name.into(),
+            dofs: model.n_dofs(),
+            factorise_s: times[0],
+            median_step_s: times[1],
+            bicgstab_step_s: times[2],
+        });
+    }
+    println!(
+        "structures: median of {steps} steps (BiCGSTAB: of 5), frame inertial loads and a new load each step"
+    );
+    println!(
+        "{:>18} {:>7} {:>14} {:>14} {:>16}",
+        "model", "DOFs", "factorise ms", "step ms", "BiCGSTAB step ms"
+    );
+    for r in &rows {
+        println!(
+            "{:>18} {:>7} {:>14.3} {:>14.4} {:>16.3}",
+            r.model,
+            r.dofs,
+            1e3 * r.factorise_s,
+            1e3 * r.median_step_s,
+            1e3 * r.bicgstab_step_s
+        );
     }
     rows
 }

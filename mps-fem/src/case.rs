@@ -7,6 +7,12 @@ use crate::pressure::PpeSolver;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+mod bodies;
+pub use bodies::{
+    build_body, resolve_nodes, BeamSpec, BodyKind, BodySpec, Initial, LoadSpec, MooringSpec,
+    Motion, NodeRef, SolidSpec, SupportSpec,
+};
+
 /// A case as written in its file. `Serialize` gives back the case as run.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -16,13 +22,18 @@ pub struct Case {
     pub fluid: FluidSection,
     #[serde(default)]
     pub mps: MpsSection,
-    pub tank: Tank,
+    /// The tank (needed with fluid).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tank: Option<Tank>,
     #[serde(default)]
     pub domain: DomainSection,
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub fluid_blocks: Vec<FluidBlock>,
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub probes: Vec<Probe>,
+    /// Structures: rigid bodies, beams, solids.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub bodies: Vec<BodySpec>,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -30,8 +41,9 @@ pub struct Case {
 pub struct Simulation {
     /// 2 or 3.
     pub dimension: usize,
-    /// Particle spacing l0 (m).
-    pub dp: f64,
+    /// Particle spacing l0 (m); needed with fluid.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dp: Option<f64>,
     /// Simulated time at which the run ends (s).
     pub end_time: f64,
     /// Fixed time step (s). Give either `dt` or `courant`.
@@ -356,7 +368,27 @@ impl Case {
 
     /// Wall + dummy layers: as given, or the fewest that suffice.
     pub fn layers(&self) -> usize {
-        self.tank.layers.unwrap_or_else(|| self.min_layers())
+        self.tank
+            .as_ref()
+            .and_then(|t| t.layers)
+            .unwrap_or_else(|| self.min_layers())
+    }
+
+    /// The particle spacing (m); 0 in a structure-only case.
+    pub fn dp(&self) -> f64 {
+        self.simulation.dp.unwrap_or(0.0)
+    }
+
+    /// Does the case hold fluid?
+    pub fn has_fluid(&self) -> bool {
+        !self.fluid_blocks.is_empty()
+    }
+
+    /// The tank of a case with fluid (validated to exist).
+    pub fn tank(&self) -> &Tank {
+        self.tank
+            .as_ref()
+            .expect("a validated case with fluid has a tank")
     }
 
     fn validate(&self, path: &Path) -> Result<(), CaseError> {
@@ -383,7 +415,6 @@ impl Case {
                 ))
             }
         };
-        positive("simulation.dp", s.dp, "metres, e.g. 0.005")?;
         positive("simulation.end_time", s.end_time, "seconds")?;
         positive("simulation.output_interval", s.output_interval, "seconds")?;
         match (s.dt, s.courant) {
@@ -515,17 +546,81 @@ impl Case {
             return Err(err("mps.ppe_max_iterations", "must be at least 1".into()));
         }
         positive("mps.courant_max", m.courant_max, "(e.g. 0.5)")?;
-        vec_len("tank.min", &self.tank.min)?;
-        vec_len("tank.max", &self.tank.max)?;
+        if let Some(t) = self.domain.top_margin {
+            if t.is_nan() || t < 0.0 {
+                return Err(err("domain.top_margin", "must be >= 0 (m)".into()));
+            }
+        }
+        let mut names = std::collections::HashSet::new();
+        for (k, b) in self.bodies.iter().enumerate() {
+            if !names.insert(b.name.clone()) {
+                return Err(err(
+                    &format!("bodies[{k}].name"),
+                    format!("`{}` is used twice; give each body its own name", b.name),
+                ));
+            }
+        }
+        if !self.has_fluid() {
+            if self.bodies.is_empty() {
+                return Err(err(
+                    "fluid_blocks",
+                    "a case needs at least one [[fluid_blocks]] table with `min` and `max`, or [[bodies]]".into(),
+                ));
+            }
+            if s.dt.is_none() {
+                return Err(err(
+                    "simulation.dt",
+                    "a structure-only case needs a fixed `dt` (s); `courant` follows the fluid"
+                        .into(),
+                ));
+            }
+            if self.tank.is_some() || !self.probes.is_empty() {
+                return Err(err(
+                    if self.tank.is_some() {
+                        "tank"
+                    } else {
+                        "probes"
+                    },
+                    "a case without [[fluid_blocks]] has no fluid: remove it, or add fluid".into(),
+                ));
+            }
+            return Ok(());
+        }
+        if !self.bodies.is_empty() {
+            return Err(err(
+                "bodies",
+                "bodies in fluid need the fluid-structure coupling, which this version does not have yet; \
+                 run structure-only cases (no [[fluid_blocks]]) or fluid-only cases"
+                    .into(),
+            ));
+        }
+        let dp =
+            match s.dp {
+                Some(dp) => dp,
+                None => return Err(err(
+                    "simulation.dp",
+                    "missing: a case with fluid needs the particle spacing `dp` (m), e.g. 0.005"
+                        .into(),
+                )),
+            };
+        positive("simulation.dp", dp, "metres, e.g. 0.005")?;
+        let Some(tank) = &self.tank else {
+            return Err(err(
+                "tank",
+                "missing: a case with fluid needs a [tank] table with `min` and `max`".into(),
+            ));
+        };
+        vec_len("tank.min", &tank.min)?;
+        vec_len("tank.max", &tank.max)?;
         for a in 0..d {
-            if self.tank.max[a] - self.tank.min[a] < 2.0 * s.dp {
+            if tank.max[a] - tank.min[a] < 2.0 * dp {
                 return Err(err(
                     "tank.max",
                     format!("must exceed tank.min by at least 2 dp along axis {a}"),
                 ));
             }
         }
-        if let Some(l) = self.tank.layers {
+        if let Some(l) = tank.layers {
             let need = self.min_layers();
             if l < need {
                 return Err(err(
@@ -542,18 +637,7 @@ impl Case {
                 ));
             }
         }
-        if let Some(t) = self.domain.top_margin {
-            if t.is_nan() || t < 0.0 {
-                return Err(err("domain.top_margin", "must be >= 0 (m)".into()));
-            }
-        }
-        if self.fluid_blocks.is_empty() {
-            return Err(err(
-                "fluid_blocks",
-                "a case needs at least one [[fluid_blocks]] table with `min` and `max`".into(),
-            ));
-        }
-        let tol = 1e-9 * (1.0 + self.tank.max.iter().fold(0.0f64, |a, b| a.max(b.abs())));
+        let tol = 1e-9 * (1.0 + tank.max.iter().fold(0.0f64, |a, b| a.max(b.abs())));
         for (k, b) in self.fluid_blocks.iter().enumerate() {
             vec_len(&format!("fluid_blocks[{k}].min"), &b.min)?;
             vec_len(&format!("fluid_blocks[{k}].max"), &b.max)?;
@@ -567,8 +651,8 @@ impl Case {
                         format!("must exceed `min` along axis {a}"),
                     ));
                 }
-                if b.min[a] < self.tank.min[a] - tol || b.max[a] > self.tank.max[a] + tol {
-                    let which = if b.min[a] < self.tank.min[a] - tol {
+                if b.min[a] < tank.min[a] - tol || b.max[a] > tank.max[a] + tol {
+                    let which = if b.min[a] < tank.min[a] - tol {
                         "min"
                     } else {
                         "max"
@@ -577,7 +661,7 @@ impl Case {
                         &format!("fluid_blocks[{k}].{which}"),
                         format!(
                             "the block [{:?}, {:?}] lies outside the tank [{:?}, {:?}] along axis {a}; move it inside the tank",
-                            b.min, b.max, self.tank.min, self.tank.max
+                            b.min, b.max, tank.min, tank.max
                         ),
                     ));
                 }

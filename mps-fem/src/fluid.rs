@@ -91,6 +91,8 @@ pub enum StepError {
     NonFinitePressure { id: u32, residual: f64 },
     /// A particle's position turned NaN or infinite.
     NonFinitePosition { id: u32 },
+    /// A structure's step failed (the message names the body).
+    Structure(String),
 }
 
 impl std::fmt::Display for StepError {
@@ -101,6 +103,7 @@ impl std::fmt::Display for StepError {
                 "particle {id} left the domain: position {pos:?} is outside [{lo:?}, {hi:?}] \
                  (the flow blew up, or the domain is too small: raise [domain] top_margin)"
             ),
+            StepError::Structure(m) => write!(f, "{m}"),
             StepError::NonFinitePosition { id } => write!(
                 f,
                 "the position of particle {id} turned NaN or infinite; the time step is probably too large"

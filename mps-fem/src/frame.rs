@@ -196,3 +196,70 @@ pub fn list(run_dir: &Path) -> std::io::Result<Vec<(u64, PathBuf)>> {
     out.sort();
     Ok(out)
 }
+
+/// The structures at one output time (`frames/structure_NNNNNN.json`,
+/// written whole by rename like the particle frames).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct StructureFrame {
+    pub version: u32,
+    pub dim: usize,
+    pub step: u64,
+    pub time: f64,
+    pub bodies: Vec<BodyFrame>,
+}
+
+/// One body in a structure frame.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct BodyFrame {
+    pub name: String,
+    /// "rigid", "beam" or "solid".
+    pub kind: String,
+    /// Centre of gravity (global) and Euler angles [alpha, beta, theta].
+    pub cg: [f64; 3],
+    pub euler_angles: [f64; 3],
+    /// Node positions, global and deformed (a rigid body: its cg).
+    pub points: Vec<[f64; 3]>,
+    /// Elastic displacement per node, body frame.
+    pub displacement: Vec<[f64; 3]>,
+    /// Elastic rotation per node, body frame (beams; empty otherwise).
+    pub rotation: Vec<[f64; 3]>,
+    /// Von Mises stress per node (solids; empty otherwise), Pa.
+    pub von_mises: Vec<f64>,
+    /// Cells: 2 nodes (beam segments) or 8 (hexahedra, VTK order).
+    pub cells: Vec<Vec<usize>>,
+}
+
+/// The file name of structure frame k.
+pub fn structure_file_name(k: u64) -> String {
+    format!("structure_{k:06}.json")
+}
+
+pub fn write_structures(path: &Path, f: &StructureFrame) -> std::io::Result<()> {
+    let text = serde_json::to_string(f).map_err(std::io::Error::other)?;
+    write_atomic(path, text.as_bytes())
+}
+
+pub fn read_structures(path: &Path) -> std::io::Result<StructureFrame> {
+    let text = std::fs::read_to_string(path)?;
+    serde_json::from_str(&text)
+        .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, e.to_string()))
+}
+
+/// The structure frames of a run folder, in frame order.
+pub fn list_structures(run_dir: &Path) -> std::io::Result<Vec<(u64, PathBuf)>> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(run_dir.join("frames"))? {
+        let e = e?;
+        let name = e.file_name().to_string_lossy().into_owned();
+        if let Some(k) = name
+            .strip_prefix("structure_")
+            .and_then(|r| r.strip_suffix(".json"))
+        {
+            if let Ok(k) = k.parse::<u64>() {
+                out.push((k, e.path()));
+            }
+        }
+    }
+    out.sort();
+    Ok(out)
+}

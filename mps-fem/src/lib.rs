@@ -10,21 +10,36 @@
 //! fractional step in [`fluid`]. [`state`] holds the whole simulation in one
 //! value; [`case`] reads case files, [`scene`] makes their particles, [`run`]
 //! drives a run folder, [`frame`] and [`vtk`] write results.
+//!
+//! The structure (Section 2.2): [`beam`] elements (2D/3D, Euler-Bernoulli
+//! or Timoshenko, from a beam table) and [`hexahedron`] elements for
+//! solids (Eq. 14), assembled in [`sparse`] CSR matrices with a sparse
+//! Cholesky factorisation and the paper's BiCGSTAB; [`newmark`] integrates
+//! Eq. 14 with Rayleigh damping (Eq. 15); [`rigid`] the rigid-body motion
+//! (Eqs. 16-20), [`mooring`] mooring springs, and [`body`] the
+//! rigid-flexible body (Eqs. 21-22).
 
+pub mod beam;
 pub mod bench;
+pub mod body;
 pub mod case;
 pub mod collision;
 pub mod fluid;
 pub mod frame;
+pub mod hexahedron;
 pub mod kernel;
+pub mod mooring;
 pub mod multigrid;
 pub mod neighbours;
+pub mod newmark;
 pub mod operators;
 pub mod particles;
 pub mod pressure;
 pub mod reduce;
+pub mod rigid;
 pub mod run;
 pub mod scene;
+pub mod sparse;
 pub mod state;
 pub mod surface;
 pub mod vector;

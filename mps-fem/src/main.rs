@@ -46,6 +46,9 @@ enum Command {
         /// No progress on stderr.
         #[arg(long, short)]
         quiet: bool,
+        /// Every node of every elastic body in nodes.csv (default: the case's output_nodes).
+        #[arg(long)]
+        all_nodes: bool,
     },
     /// Benchmark the fluid step on 2D and 3D scenes of 1e4 and 1e5 particles.
     Bench {
@@ -72,7 +75,7 @@ fn load(path: &Path, dp: Option<f64>, end: Option<f64>) -> Result<(Case, String)
     let mut case = Case::load(path)?;
     if dp.is_some() || end.is_some() {
         if let Some(dp) = dp {
-            case.simulation.dp = dp;
+            case.simulation.dp = Some(dp);
         }
         if let Some(end) = end {
             case.simulation.end_time = end;
@@ -100,21 +103,45 @@ fn set_threads(threads: Option<usize>) -> usize {
 
 fn check<const D: usize>(case: &Case, path: &Path) -> Result<(), CaseError> {
     let sim = Simulation::<D>::from_case(case, path)?;
-    let [f, w, d] = sim.counts();
     let dt = sim.dt;
     println!("case        {}", path.display());
-    println!("dimension   {D}D, dp = {} m", case.simulation.dp);
-    println!(
-        "particles   {} total: fluid {f}, wall {w}, dummy {d}",
-        f + w + d
-    );
+    if sim.fluid.is_some() {
+        let [f, w, d] = sim.counts();
+        println!("dimension   {D}D, dp = {} m", case.dp());
+        println!(
+            "particles   {} total: fluid {f}, wall {w}, dummy {d}",
+            f + w + d
+        );
+    } else {
+        println!("dimension   {D}D, structures only (no fluid)");
+    }
     println!("time step   {:e} s ({:?})", dt, sim.control);
-    println!(
-        "courant     {:.3} (u dt / dp with the free-fall speed estimate u = {:.3} m/s; limit mps.courant_max = {})",
-        sim.speed_estimate * dt / case.simulation.dp,
-        sim.speed_estimate,
-        case.mps.courant_max
-    );
+    if sim.fluid.is_some() {
+        println!(
+            "courant     {:.3} (u dt / dp with the free-fall speed estimate u = {:.3} m/s; limit mps.courant_max = {})",
+            sim.speed_estimate * dt / case.dp(),
+            sim.speed_estimate,
+            case.mps.courant_max
+        );
+    }
+    for b in &sim.bodies {
+        let what = match &b.elastic {
+            None => "rigid".to_string(),
+            Some(e) => format!(
+                "{}, {} nodes, {} DOFs ({} free)",
+                b.kind_name(),
+                e.model.n_nodes(),
+                e.model.n_dofs(),
+                e.free.len()
+            ),
+        };
+        println!(
+            "body        {}: {what}, mass {:.6} kg, cg {:?}",
+            b.name,
+            b.rigid.mass,
+            b.rigid.position.as_slice()[..D].to_vec()
+        );
+    }
     println!(
         "steps       about {}",
         (case.simulation.end_time / dt).ceil()
@@ -139,6 +166,7 @@ fn run_case<const D: usize>(
     out: &Path,
     quiet: bool,
     threads: usize,
+    all_nodes: bool,
 ) -> ExitCode {
     let mut sim = match Simulation::<D>::from_case(case, path) {
         Ok(s) => s,
@@ -156,6 +184,7 @@ fn run_case<const D: usize>(
         case_text: text,
         case_path: path.to_owned(),
         threads,
+        all_nodes,
     };
     match run::run(&mut sim, out, &opts) {
         Ok(Outcome::Finished) => {
@@ -201,6 +230,7 @@ fn main() -> ExitCode {
             end,
             threads,
             quiet,
+            all_nodes,
         } => {
             let threads = set_threads(threads);
             let (c, text) = match load(&case, dp, end) {
@@ -211,8 +241,8 @@ fn main() -> ExitCode {
                 }
             };
             match c.simulation.dimension {
-                2 => run_case::<2>(&c, &case, text, &out, quiet, threads),
-                _ => run_case::<3>(&c, &case, text, &out, quiet, threads),
+                2 => run_case::<2>(&c, &case, text, &out, quiet, threads, all_nodes),
+                _ => run_case::<3>(&c, &case, text, &out, quiet, threads, all_nodes),
             }
         }
         Command::Bench {

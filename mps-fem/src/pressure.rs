@@ -670,11 +670,11 @@ mod tests {
         let case = crate::bench::scene_case(D, n);
         let mut sim =
             crate::state::Simulation::<D>::from_case(&case, std::path::Path::new("<t>")).unwrap();
-        sim.fluid.ppe.solver = PpeSolver::Multigrid;
+        sim.fluid_mut().ppe.solver = PpeSolver::Multigrid;
         for _ in 0..4 {
             sim.advance().unwrap();
         }
-        let mut g = sim.fluid.ppe.clone();
+        let mut g = sim.fluid().ppe.clone();
         g.x.iter_mut().for_each(|x| *x = 0.0);
         let mut j = g.clone();
         j.solver = PpeSolver::Jacobi;

@@ -1,6 +1,6 @@
 //! The run driver: steps a simulation to its end time and keeps the run
 //! folder (DESIGN.md Section 1): `case.toml`, `log.txt`, `summary.json`,
-//! `probes.csv` and `frames/`. Every file a reader may open mid-run is
+//! `probes.csv`, `bodies.csv`, `nodes.csv` and `frames/`. Every file a reader may open mid-run is
 //! written whole (frames and summary by rename, CSV rows whole and flushed).
 
 use crate::frame;
@@ -24,6 +24,9 @@ pub struct RunOptions {
     pub case_text: String,
     pub case_path: PathBuf,
     pub threads: usize,
+    /// Every node of every elastic body in nodes.csv (default: the case's
+    /// `output_nodes`).
+    pub all_nodes: bool,
 }
 
 /// The run folder's files.
@@ -31,6 +34,11 @@ struct RunFolder {
     dir: PathBuf,
     log: File,
     probes: File,
+    /// bodies.csv and nodes.csv (cases with bodies).
+    bodies: Option<File>,
+    nodes: Option<File>,
+    /// (body, node, label) rows of nodes.csv.
+    node_rows: Vec<(usize, usize, String)>,
 }
 
 impl RunFolder {
@@ -65,7 +73,7 @@ fn summary_json<const D: usize>(
     opts: &RunOptions,
 ) -> String {
     let [f, w, d] = sim.counts();
-    let t = &sim.fluid.times;
+    let t = sim.fluid.as_ref().map(|f| f.times).unwrap_or_default();
     let v = serde_json::json!({
         "status": status,
         "steps": sim.step,
@@ -77,7 +85,8 @@ fn summary_json<const D: usize>(
         "ppe_unconverged_steps": sim.counters.ppe_unconverged,
         "frames": sim.counters.next_frame,
         "dimension": D,
-        "dp": sim.fluid.params.l0,
+        "dp": sim.fluid.as_ref().map(|f| f.params.l0),
+        "bodies": sim.bodies.len(),
         "dt_last_s": sim.dt,
         "max_courant": sim.counters.max_courant,
         "threads": opts.threads,
@@ -92,10 +101,32 @@ fn write_frame<const D: usize>(
     folder: &mut RunFolder,
 ) -> std::io::Result<()> {
     let k = sim.counters.next_frame;
-    let path = folder.dir.join("frames").join(frame::file_name(k));
-    frame::write(&path, sim.step, sim.time, &sim.fluid.particles)
-        .map_err(|e| io_context(&path, e))?;
+    if let Some(fluid) = &sim.fluid {
+        let path = folder.dir.join("frames").join(frame::file_name(k));
+        frame::write(&path, sim.step, sim.time, &fluid.particles)
+            .map_err(|e| io_context(&path, e))?;
+    }
+    if !sim.bodies.is_empty() {
+        let path = folder
+            .dir
+            .join("frames")
+            .join(frame::structure_file_name(k));
+        let sf = frame::StructureFrame {
+            version: 1,
+            dim: D,
+            step: sim.step,
+            time: sim.time,
+            bodies: sim.bodies.iter().map(|b| b.snapshot()).collect(),
+        };
+        frame::write_structures(&path, &sf).map_err(|e| io_context(&path, e))?;
+    }
     sim.counters.next_frame += 1;
+    if let Some(b) = &mut folder.bodies {
+        b.flush()?;
+    }
+    if let Some(n) = &mut folder.nodes {
+        n.flush()?;
+    }
     folder.probes.flush()?;
     Ok(())
 }
@@ -114,6 +145,83 @@ fn write_probes<const D: usize>(
     row.push('\n');
     // One write per row: a reader never sees half a row.
     folder.probes.write_all(row.as_bytes())
+}
+
+/// Header of bodies.csv (DESIGN.md, run-folder contract).
+fn bodies_header(dim: usize) -> &'static str {
+    if dim == 2 {
+        "t,body,x,y,theta,vx,vy,omega,fx,fy,m\n"
+    } else {
+        "t,body,x,y,z,alpha,beta,theta,vx,vy,vz,wx,wy,wz,fx,fy,fz,mx,my,mz\n"
+    }
+}
+
+fn nodes_header(dim: usize) -> &'static str {
+    if dim == 2 {
+        "t,body,node,ux,uy,rz\n"
+    } else {
+        "t,body,node,ux,uy,uz,rx,ry,rz\n"
+    }
+}
+
+fn push_all(row: &mut String, v: &[f64]) {
+    for x in v {
+        row.push_str(&format!(",{x:.9e}"));
+    }
+}
+
+/// One row per body of bodies.csv and per output node of nodes.csv.
+fn write_bodies<const D: usize>(
+    sim: &Simulation<D>,
+    folder: &mut RunFolder,
+) -> std::io::Result<()> {
+    let Some(file) = &mut folder.bodies else {
+        return Ok(());
+    };
+    let mut rows = String::new();
+    for b in &sim.bodies {
+        let r = &b.rigid;
+        let e = r.euler_angles();
+        let (p, v, w, f, m) = (
+            r.position,
+            r.velocity,
+            r.omega,
+            b.applied_force,
+            b.applied_moment,
+        );
+        rows.push_str(&format!("{:.9e},{}", sim.time, b.name));
+        if D == 2 {
+            push_all(&mut rows, &[p.x, p.y, e[2], v.x, v.y, w.z, f.x, f.y, m.z]);
+        } else {
+            push_all(&mut rows, &[p.x, p.y, p.z, e[0], e[1], e[2]]);
+            push_all(&mut rows, &[v.x, v.y, v.z, w.x, w.y, w.z]);
+            push_all(&mut rows, &[f.x, f.y, f.z, m.x, m.y, m.z]);
+        }
+        rows.push('\n');
+    }
+    file.write_all(rows.as_bytes())?;
+    let Some(file) = &mut folder.nodes else {
+        return Ok(());
+    };
+    let mut rows = String::new();
+    let mut cache: Option<(usize, Vec<f64>)> = None;
+    for (bi, node, label) in &folder.node_rows {
+        let b = &sim.bodies[*bi];
+        let Some(el) = &b.elastic else { continue };
+        if cache.as_ref().map(|c| c.0) != Some(*bi) {
+            cache = Some((*bi, el.displacement()));
+        }
+        let u = &cache.as_ref().expect("just set").1;
+        let (d, r) = b.node_motion(*node, u);
+        rows.push_str(&format!("{:.9e},{},{label}", sim.time, b.name));
+        if D == 2 {
+            push_all(&mut rows, &[d[0], d[1], r[2]]);
+        } else {
+            push_all(&mut rows, &[d[0], d[1], d[2], r[0], r[1], r[2]]);
+        }
+        rows.push('\n');
+    }
+    file.write_all(rows.as_bytes())
 }
 
 fn hms(s: f64) -> String {
@@ -148,23 +256,42 @@ pub fn run<const D: usize>(
     }
     header.push('\n');
     probes.write_all(header.as_bytes())?;
+    let (bodies, nodes, node_rows) = if sim.bodies.is_empty() {
+        (None, None, Vec::new())
+    } else {
+        let bp = dir.join("bodies.csv");
+        let mut b = File::create(&bp).map_err(|e| io_context(&bp, e))?;
+        b.write_all(bodies_header(D).as_bytes())?;
+        let np = dir.join("nodes.csv");
+        let mut n = File::create(&np).map_err(|e| io_context(&np, e))?;
+        n.write_all(nodes_header(D).as_bytes())?;
+        (Some(b), Some(n), node_rows(sim, opts.all_nodes))
+    };
     let mut folder = RunFolder {
         dir: dir.to_owned(),
         log,
         probes,
+        bodies,
+        nodes,
+        node_rows,
     };
     let [f, w, d] = sim.counts();
+    let dp = match &sim.fluid {
+        Some(fl) => format!("dp {} m", fl.params.l0),
+        None => "no fluid".into(),
+    };
     folder.log(&format!(
-        "mps-fem {} case {} | {D}D | dp {} m | particles fluid {f} wall {w} dummy {d} | dt {:e} s ({:?}) | threads {}",
+        "mps-fem {} case {} | {D}D | {dp} | particles fluid {f} wall {w} dummy {d} | bodies {} | dt {:e} s ({:?}) | threads {}",
         env!("CARGO_PKG_VERSION"),
         opts.case_path.display(),
-        sim.fluid.params.l0,
+        sim.bodies.len(),
         sim.dt,
         sim.control,
         opts.threads
     ))?;
     let summary_path = dir.join("summary.json");
     write_probes(sim, &mut folder)?;
+    write_bodies(sim, &mut folder)?;
     write_frame(sim, &mut folder)?;
     frame::write_atomic(
         &summary_path,
@@ -194,6 +321,7 @@ pub fn run<const D: usize>(
         }
         if sim.step.is_multiple_of(sim.probe_every as u64) {
             write_probes(sim, &mut folder)?;
+            write_bodies(sim, &mut folder)?;
         }
         if sim.frame_due() || sim.finished() {
             write_frame(sim, &mut folder)?;
@@ -244,6 +372,12 @@ pub fn run<const D: usize>(
         eprintln!();
     }
     folder.probes.flush()?;
+    if let Some(b) = &mut folder.bodies {
+        b.flush()?;
+    }
+    if let Some(n) = &mut folder.nodes {
+        n.flush()?;
+    }
     let wall = start.elapsed().as_secs_f64();
     let status = match &outcome {
         Outcome::Finished => "finished".to_string(),
@@ -258,4 +392,21 @@ pub fn run<const D: usize>(
         summary_json(sim, &status, wall, opts).as_bytes(),
     )?;
     Ok(outcome)
+}
+
+/// The rows of nodes.csv: each elastic body's `output_nodes` (by name), or
+/// every node (by index) with `all`.
+fn node_rows<const D: usize>(sim: &Simulation<D>, all: bool) -> Vec<(usize, usize, String)> {
+    let mut out = Vec::new();
+    for (bi, b) in sim.bodies.iter().enumerate() {
+        let Some(e) = &b.elastic else { continue };
+        if all {
+            out.extend((0..e.model.n_nodes()).map(|i| (bi, i, i.to_string())));
+        } else {
+            for (name, i) in &b.output_nodes {
+                out.push((bi, *i, name.clone()));
+            }
+        }
+    }
+    out
 }

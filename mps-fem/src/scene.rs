@@ -28,9 +28,9 @@ fn vec_of<const D: usize>(v: &[f64]) -> Vector<D> {
 
 impl<const D: usize> Scene<D> {
     pub fn build(case: &Case, path: &Path) -> Result<Self, CaseError> {
-        let dp = case.simulation.dp;
-        let tmin = vec_of::<D>(&case.tank.min);
-        let tmax = vec_of::<D>(&case.tank.max);
+        let dp = case.dp();
+        let tmin = vec_of::<D>(&case.tank().min);
+        let tmax = vec_of::<D>(&case.tank().max);
         let mut cells = [0i64; D];
         for a in 0..D {
             cells[a] = ((tmax[a] - tmin[a]) / dp).round() as i64;
@@ -80,7 +80,7 @@ impl<const D: usize> Scene<D> {
             lo[a] = -layers;
             hi[a] = cells[a] - 1 + layers;
         }
-        if case.tank.open_top {
+        if case.tank().open_top {
             hi[D - 1] = cells[D - 1] - 1;
         }
         let depth = |k: &[i64; D]| -> i64 {

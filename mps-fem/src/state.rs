@@ -1,11 +1,13 @@
-//! The whole simulation state in one value: the fluid, the clock, the time
-//! control, the probes and the counters. Checkpoints, restarts and
-//! determinism rest on everything living here (structures, bodies and the
-//! wave maker join it in later issues).
+//! The whole simulation state in one value: the fluid, the structures, the
+//! clock, the time control, the probes and the counters. Checkpoints,
+//! restarts and determinism rest on everything living here (the wave maker
+//! joins it in a later issue).
 
-use crate::case::{Case, CaseError};
+use crate::body::Body;
+use crate::case::{build_body, Case, CaseError};
 use crate::fluid::{Fluid, FluidParams, StepError, StepReport};
 use crate::particles::Kind;
+use crate::pressure::SolveReport;
 use crate::scene::Scene;
 use crate::vector::Vector;
 use std::path::Path;
@@ -40,7 +42,10 @@ pub struct Counters {
 
 #[derive(Clone, Debug)]
 pub struct Simulation<const D: usize> {
-    pub fluid: Fluid<D>,
+    /// The fluid; `None` in a structure-only case.
+    pub fluid: Option<Fluid<D>>,
+    /// The structures, in case order.
+    pub bodies: Vec<Body>,
     pub time: f64,
     pub step: u64,
     /// The step the next call to [`Simulation::advance`] takes.
@@ -63,12 +68,55 @@ impl<const D: usize> Simulation<D> {
     /// The initial state of a validated case.
     pub fn from_case(case: &Case, path: &Path) -> Result<Self, CaseError> {
         assert_eq!(case.simulation.dimension, D);
+        let s = &case.simulation;
+        let g = vec_of::<D>(&case.gravity());
+        let (fluid, control, dt, speed_estimate) = if case.has_fluid() {
+            let (f, c, dt, u) = Self::fluid_of(case, path)?;
+            (Some(f), c, dt, u)
+        } else {
+            let dt = s.dt.expect("validated: a structure-only case has dt");
+            (None, TimeControl::Fixed(dt), dt, 0.0)
+        };
+        let mut g3 = nalgebra::Vector3::zeros();
+        g3.as_mut_slice()[..D].copy_from_slice(g.as_slice());
+        let bodies = case
+            .bodies
+            .iter()
+            .enumerate()
+            .map(|(k, b)| build_body(b, k, D, g3, dt, path))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Simulation {
+            fluid,
+            bodies,
+            time: 0.0,
+            step: 0,
+            dt,
+            control,
+            end_time: s.end_time,
+            output_interval: s.output_interval,
+            probe_every: s.probe_every,
+            probes: case
+                .probes
+                .iter()
+                .map(|p| ProbePoint {
+                    name: p.name.clone(),
+                    point: vec_of::<D>(&p.point),
+                })
+                .collect(),
+            counters: Counters::default(),
+            speed_estimate,
+        })
+    }
+
+    /// The fluid of a case, its time control, first dt and speed estimate.
+    fn fluid_of(case: &Case, path: &Path) -> Result<(Fluid<D>, TimeControl, f64, f64), CaseError> {
         let scene = Scene::<D>::build(case, path)?;
         let s = &case.simulation;
+        let dp = case.dp();
         let m = &case.mps;
         let g = vec_of::<D>(&case.gravity());
         let params = FluidParams {
-            l0: s.dp,
+            l0: dp,
             density: case.fluid.density,
             viscosity: case.fluid.kinematic_viscosity,
             gravity: g,
@@ -93,9 +141,9 @@ impl<const D: usize> Simulation<D> {
         let speed_estimate = (2.0 * g.norm() * scene.fluid_height).sqrt() + v0;
         let (control, dt) = match (s.dt, s.courant) {
             (Some(dt), _) => {
-                let c = speed_estimate * dt / s.dp;
+                let c = speed_estimate * dt / dp;
                 if c > m.courant_max {
-                    let limit = m.courant_max * s.dp / speed_estimate;
+                    let limit = m.courant_max * dp / speed_estimate;
                     return Err(CaseError {
                         file: path.to_owned(),
                         field: "simulation.dt".into(),
@@ -113,7 +161,7 @@ impl<const D: usize> Simulation<D> {
             (None, Some(c)) => {
                 let dt_max = s.dt_max.unwrap_or(s.output_interval.min(0.1 * s.end_time));
                 let dt = if speed_estimate > 0.0 {
-                    (c * s.dp / speed_estimate).min(dt_max)
+                    (c * dp / speed_estimate).min(dt_max)
                 } else {
                     dt_max
                 };
@@ -121,29 +169,19 @@ impl<const D: usize> Simulation<D> {
             }
             (None, None) => unreachable!("validated"),
         };
-        let re = m.re_density * s.dp;
-        let re_lap = case.re_laplacian() * s.dp;
+        let re = m.re_density * dp;
+        let re_lap = case.re_laplacian() * dp;
         let fluid = Fluid::new(scene.particles, params, re, re_lap, scene.lo, scene.hi);
-        Ok(Simulation {
-            fluid,
-            time: 0.0,
-            step: 0,
-            dt,
-            control,
-            end_time: s.end_time,
-            output_interval: s.output_interval,
-            probe_every: s.probe_every,
-            probes: case
-                .probes
-                .iter()
-                .map(|p| ProbePoint {
-                    name: p.name.clone(),
-                    point: vec_of::<D>(&p.point),
-                })
-                .collect(),
-            counters: Counters::default(),
-            speed_estimate,
-        })
+        Ok((fluid, control, dt, speed_estimate))
+    }
+
+    /// The fluid of a case that has one (bench scenes, tests).
+    pub fn fluid(&self) -> &Fluid<D> {
+        self.fluid.as_ref().expect("this simulation has fluid")
+    }
+
+    pub fn fluid_mut(&mut self) -> &mut Fluid<D> {
+        self.fluid.as_mut().expect("this simulation has fluid")
     }
 
     /// Time of frame k.
@@ -179,22 +217,41 @@ impl<const D: usize> Simulation<D> {
     /// One step; the clock, counters and next dt follow.
     pub fn advance(&mut self) -> Result<StepReport, StepError> {
         let dt = self.step_length();
-        let rep = self.fluid.step(dt)?;
+        let rep = match &mut self.fluid {
+            Some(f) => f.step(dt)?,
+            None => StepReport {
+                ppe: SolveReport {
+                    iterations: 0,
+                    relative_residual: 0.0,
+                    converged: true,
+                },
+                max_speed: 0.0,
+                collisions: 0,
+                surface_particles: 0,
+            },
+        };
+        for b in &mut self.bodies {
+            let zero = nalgebra::Vector3::zeros();
+            b.step(self.time, dt, (zero, zero))
+                .map_err(|e| StepError::Structure(e.to_string()))?;
+        }
         self.time += dt;
         self.step += 1;
         let c = &mut self.counters;
+        let Some(fluid) = &self.fluid else {
+            return Ok(rep);
+        };
         c.ppe_solves += 1;
         c.ppe_iterations += rep.ppe.iterations as u64;
         c.ppe_unconverged += u64::from(!rep.ppe.converged);
         c.collisions += rep.collisions as u64;
-        let courant = rep.max_speed * dt / self.fluid.params.l0;
+        let l0 = fluid.params.l0;
+        let courant = rep.max_speed * dt / l0;
         c.max_courant = c.max_courant.max(courant);
         if let TimeControl::Courant { courant, dt_max } = self.control {
             let u = rep.max_speed.max(1e-12);
             // Grow at most 20 % a step so a calm start cannot jump to dt_max.
-            self.dt = (courant * self.fluid.params.l0 / u)
-                .min(dt_max)
-                .min(1.2 * self.dt);
+            self.dt = (courant * l0 / u).min(dt_max).min(1.2 * self.dt);
         }
         Ok(rep)
     }
@@ -209,15 +266,22 @@ impl<const D: usize> Simulation<D> {
 
     /// Pressure at each probe (Pa).
     pub fn probe_values(&self) -> Vec<f64> {
-        self.probes
-            .iter()
-            .map(|p| self.fluid.probe_pressure(&p.point))
-            .collect()
+        match &self.fluid {
+            Some(f) => self
+                .probes
+                .iter()
+                .map(|p| f.probe_pressure(&p.point))
+                .collect(),
+            None => Vec::new(),
+        }
     }
 
     /// Particle counts: fluid, wall, dummy.
     pub fn counts(&self) -> [usize; 3] {
-        let p = &self.fluid.particles;
+        let Some(f) = &self.fluid else {
+            return [0; 3];
+        };
+        let p = &f.particles;
         [
             p.count(Kind::Fluid),
             p.count(Kind::Wall),
@@ -228,9 +292,12 @@ impl<const D: usize> Simulation<D> {
     /// Estimated peak memory of a run (bytes): particle arrays, neighbour
     /// lists and the PPE matrix at the lattice neighbour count.
     pub fn memory_estimate(&self) -> usize {
-        let n = self.fluid.particles.len();
-        let l0 = self.fluid.params.l0;
-        let r = self.fluid.ops.re.max(self.fluid.ops.re_lap) / l0;
+        let Some(fluid) = &self.fluid else {
+            return 0;
+        };
+        let n = fluid.particles.len();
+        let l0 = fluid.params.l0;
+        let r = fluid.ops.re.max(fluid.ops.re_lap) / l0;
         let ball = if D == 2 {
             std::f64::consts::PI * r * r
         } else {

@@ -3,7 +3,7 @@
 //! holding each frame's time. Hand-written: the format is small, and this
 //! keeps the output byte-stable and free of C build dependencies.
 
-use crate::frame::{self, Frame};
+use crate::frame::{self, Frame, StructureFrame};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -27,23 +27,50 @@ pub fn base64(bytes: &[u8]) -> String {
     out
 }
 
-/// One data array in VTK's binary encoding: a UInt64 byte count, then the data.
-fn data_array(
-    out: &mut String,
-    name: &str,
-    vtk_type: &str,
-    components: usize,
-    bytes: &[u8],
-    ascii: Option<String>,
-) {
+/// A data array's values.
+pub enum Values {
+    F64(Vec<f64>),
+    U8(Vec<u8>),
+    U32(Vec<u32>),
+    I64(Vec<i64>),
+}
+
+/// A named point array with its number of components.
+pub struct Field {
+    pub name: &'static str,
+    pub components: usize,
+    pub values: Values,
+}
+
+/// One data array, base64 binary (a UInt64 byte count, then the data) or
+/// ASCII.
+fn data_array(out: &mut String, name: &str, components: usize, v: &Values, ascii: bool) {
+    let (vtk_type, bytes, text): (&str, Vec<u8>, Option<String>) = match v {
+        Values::F64(x) => (
+            "Float64",
+            x.iter().flat_map(|y| y.to_le_bytes()).collect(),
+            ascii.then(|| ascii_of(x.iter())),
+        ),
+        Values::U8(x) => ("UInt8", x.clone(), ascii.then(|| ascii_of(x.iter()))),
+        Values::U32(x) => (
+            "UInt32",
+            x.iter().flat_map(|y| y.to_le_bytes()).collect(),
+            ascii.then(|| ascii_of(x.iter())),
+        ),
+        Values::I64(x) => (
+            "Int64",
+            x.iter().flat_map(|y| y.to_le_bytes()).collect(),
+            ascii.then(|| ascii_of(x.iter())),
+        ),
+    };
     let _ = write!(out, "        <DataArray type=\"{vtk_type}\" Name=\"{name}\" NumberOfComponents=\"{components}\" ");
-    match ascii {
+    match text {
         Some(text) => {
             let _ = writeln!(out, "format=\"ascii\">\n{text}\n        </DataArray>");
         }
         None => {
             let mut buf = (bytes.len() as u64).to_le_bytes().to_vec();
-            buf.extend_from_slice(bytes);
+            buf.extend_from_slice(&bytes);
             let _ = writeln!(
                 out,
                 "format=\"binary\">\n{}\n        </DataArray>",
@@ -53,12 +80,55 @@ fn data_array(
     }
 }
 
-fn f64_bytes(v: impl Iterator<Item = f64>) -> Vec<u8> {
-    v.flat_map(|x| x.to_le_bytes()).collect()
-}
-
 fn ascii_of<T: std::fmt::Display>(v: impl Iterator<Item = T>) -> String {
     v.map(|x| x.to_string()).collect::<Vec<_>>().join(" ")
+}
+
+/// The `.vtu` text of an unstructured grid: points (3 components each),
+/// point arrays, and cells given by connectivity, offsets and VTK types.
+pub fn grid(
+    points: Vec<f64>,
+    point_data: &[Field],
+    connectivity: Vec<i64>,
+    offsets: Vec<i64>,
+    types: Vec<u8>,
+    ascii: bool,
+) -> String {
+    let n = points.len() / 3;
+    let mut s = String::new();
+    s.push_str("<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n");
+    let _ = writeln!(
+        s,
+        "  <UnstructuredGrid>\n    <Piece NumberOfPoints=\"{n}\" NumberOfCells=\"{}\">",
+        types.len()
+    );
+    let scalars = point_data
+        .iter()
+        .find(|f| f.components == 1)
+        .map(|f| f.name);
+    let vectors = point_data
+        .iter()
+        .find(|f| f.components == 3)
+        .map(|f| f.name);
+    s.push_str("      <PointData");
+    if let Some(x) = scalars {
+        let _ = write!(s, " Scalars=\"{x}\"");
+    }
+    if let Some(x) = vectors {
+        let _ = write!(s, " Vectors=\"{x}\"");
+    }
+    s.push_str(">\n");
+    for f in point_data {
+        data_array(&mut s, f.name, f.components, &f.values, ascii);
+    }
+    s.push_str("      </PointData>\n      <Points>\n");
+    data_array(&mut s, "Points", 3, &Values::F64(points), ascii);
+    s.push_str("      </Points>\n      <Cells>\n");
+    data_array(&mut s, "connectivity", 1, &Values::I64(connectivity), ascii);
+    data_array(&mut s, "offsets", 1, &Values::I64(offsets), ascii);
+    data_array(&mut s, "types", 1, &Values::U8(types), ascii);
+    s.push_str("      </Cells>\n    </Piece>\n  </UnstructuredGrid>\n</VTKFile>\n");
+    s
 }
 
 /// Which particles a `.vtu` holds.
@@ -75,97 +145,99 @@ pub fn unstructured_grid(f: &Frame, sel: Selection, ascii: bool) -> String {
     let idx: Vec<usize> = (0..f.id.len())
         .filter(|&i| sel == Selection::All || f.kind[i] == 0)
         .collect();
-    let n = idx.len();
-    let mut s = String::new();
-    s.push_str("<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n");
-    let _ = writeln!(
-        s,
-        "  <UnstructuredGrid>\n    <Piece NumberOfPoints=\"{n}\" NumberOfCells=\"{n}\">"
-    );
-    s.push_str("      <PointData Scalars=\"pressure\" Vectors=\"velocity\">\n");
-    let pick = |a: Option<String>| if ascii { a } else { None };
-    data_array(
-        &mut s,
-        "pressure",
-        "Float64",
-        1,
-        &f64_bytes(idx.iter().map(|&i| f.pressure[i])),
-        pick(Some(ascii_of(idx.iter().map(|&i| f.pressure[i])))),
-    );
-    data_array(
-        &mut s,
-        "velocity",
-        "Float64",
-        3,
-        &f64_bytes(idx.iter().flat_map(|&i| f.vel[i])),
-        pick(Some(ascii_of(idx.iter().flat_map(|&i| f.vel[i])))),
-    );
-    let kind: Vec<u8> = idx.iter().map(|&i| f.kind[i]).collect();
-    data_array(
-        &mut s,
-        "kind",
-        "UInt8",
-        1,
-        &kind,
-        pick(Some(ascii_of(kind.iter()))),
-    );
-    let fs: Vec<u8> = idx.iter().map(|&i| f.free_surface[i]).collect();
-    data_array(
-        &mut s,
-        "free_surface",
-        "UInt8",
-        1,
-        &fs,
-        pick(Some(ascii_of(fs.iter()))),
-    );
-    let ids: Vec<u8> = idx.iter().flat_map(|&i| f.id[i].to_le_bytes()).collect();
-    data_array(
-        &mut s,
-        "id",
-        "UInt32",
-        1,
-        &ids,
-        pick(Some(ascii_of(idx.iter().map(|&i| f.id[i])))),
-    );
-    s.push_str("      </PointData>\n      <Points>\n");
-    data_array(
-        &mut s,
-        "Points",
-        "Float64",
-        3,
-        &f64_bytes(idx.iter().flat_map(|&i| f.pos[i])),
-        pick(Some(ascii_of(idx.iter().flat_map(|&i| f.pos[i])))),
-    );
-    s.push_str("      </Points>\n      <Cells>\n");
-    let conn: Vec<u8> = (0..n as i64).flat_map(|k| k.to_le_bytes()).collect();
-    data_array(
-        &mut s,
-        "connectivity",
-        "Int64",
-        1,
-        &conn,
-        pick(Some(ascii_of(0..n as i64))),
-    );
-    let offs: Vec<u8> = (1..=n as i64).flat_map(|k| k.to_le_bytes()).collect();
-    data_array(
-        &mut s,
-        "offsets",
-        "Int64",
-        1,
-        &offs,
-        pick(Some(ascii_of(1..=n as i64))),
-    );
-    let types = vec![1u8; n]; // VTK_VERTEX
-    data_array(
-        &mut s,
-        "types",
-        "UInt8",
-        1,
-        &types,
-        pick(Some(ascii_of(types.iter()))),
-    );
-    s.push_str("      </Cells>\n    </Piece>\n  </UnstructuredGrid>\n</VTKFile>\n");
-    s
+    let n = idx.len() as i64;
+    let fields = [
+        Field {
+            name: "pressure",
+            components: 1,
+            values: Values::F64(idx.iter().map(|&i| f.pressure[i]).collect()),
+        },
+        Field {
+            name: "velocity",
+            components: 3,
+            values: Values::F64(idx.iter().flat_map(|&i| f.vel[i]).collect()),
+        },
+        Field {
+            name: "kind",
+            components: 1,
+            values: Values::U8(idx.iter().map(|&i| f.kind[i]).collect()),
+        },
+        Field {
+            name: "free_surface",
+            components: 1,
+            values: Values::U8(idx.iter().map(|&i| f.free_surface[i]).collect()),
+        },
+        Field {
+            name: "id",
+            components: 1,
+            values: Values::U32(idx.iter().map(|&i| f.id[i]).collect()),
+        },
+    ];
+    grid(
+        idx.iter().flat_map(|&i| f.pos[i]).collect(),
+        &fields,
+        (0..n).collect(),
+        (1..=n).collect(),
+        vec![1u8; n as usize], // VTK_VERTEX
+        ascii,
+    )
+}
+
+/// The `.vtu` text of a structure frame: every body's nodes (deformed,
+/// global) with point arrays `displacement` (elastic, body frame),
+/// `rotation` (beams), `von_mises` (solids, Pa; 0 elsewhere) and `body`
+/// (index); cells are VTK_HEXAHEDRON, VTK_LINE (beams) or VTK_VERTEX
+/// (rigid bodies, at the cg).
+pub fn structure_grid(f: &StructureFrame, ascii: bool) -> String {
+    let mut pts = Vec::new();
+    let (mut disp, mut rot, mut vm, mut body) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut conn, mut offs, mut types) = (Vec::new(), Vec::new(), Vec::new());
+    for (k, b) in f.bodies.iter().enumerate() {
+        let base = (pts.len() / 3) as i64;
+        let n = b.points.len();
+        pts.extend(b.points.iter().flatten());
+        disp.extend(b.displacement.iter().flatten());
+        for i in 0..n {
+            rot.extend(b.rotation.get(i).copied().unwrap_or([0.0; 3]));
+            vm.push(b.von_mises.get(i).copied().unwrap_or(0.0));
+            body.push(k as u32);
+        }
+        if b.cells.is_empty() {
+            for i in 0..n as i64 {
+                conn.push(base + i);
+                offs.push(conn.len() as i64);
+                types.push(1u8);
+            }
+        }
+        for c in &b.cells {
+            conn.extend(c.iter().map(|&i| base + i as i64));
+            offs.push(conn.len() as i64);
+            types.push(if c.len() == 8 { 12u8 } else { 3u8 });
+        }
+    }
+    let fields = [
+        Field {
+            name: "von_mises",
+            components: 1,
+            values: Values::F64(vm),
+        },
+        Field {
+            name: "displacement",
+            components: 3,
+            values: Values::F64(disp),
+        },
+        Field {
+            name: "rotation",
+            components: 3,
+            values: Values::F64(rot),
+        },
+        Field {
+            name: "body",
+            components: 1,
+            values: Values::U32(body),
+        },
+    ];
+    grid(pts, &fields, conn, offs, types, ascii)
 }
 
 /// A `.pvd` collection of (time, relative file) pairs.
@@ -186,44 +258,61 @@ pub fn collection(entries: &[(f64, String)]) -> String {
 /// What `export` did.
 #[derive(Debug, Default)]
 pub struct ExportReport {
+    /// Frames written (fluid and structure frames count apart).
     pub frames: usize,
     pub skipped: Vec<(PathBuf, String)>,
-    pub pvd: PathBuf,
+    /// The collections written: `fluid.pvd`, `structure.pvd`.
+    pub pvds: Vec<PathBuf>,
 }
 
-/// Writes `RUN/vtk/fluid_NNNNNN.vtu` for every whole frame of a run (every
-/// `every`-th) and `RUN/fluid.pvd`. Frames that cannot be read (a run that
-/// is still writing, or was killed) are skipped and reported.
+/// Writes `RUN/vtk/fluid_NNNNNN.vtu` for every whole particle frame of a
+/// run (every `every`-th) and `RUN/fluid.pvd`, and likewise
+/// `structure_NNNNNN.vtu` and `RUN/structure.pvd` for the structures.
+/// Frames that cannot be read (a run that is still writing, or was killed)
+/// are skipped and reported.
 pub fn export(
     run_dir: &Path,
     every: usize,
     sel: Selection,
     ascii: bool,
 ) -> std::io::Result<ExportReport> {
-    let frames = frame::list(run_dir)?;
     let out_dir = run_dir.join("vtk");
     std::fs::create_dir_all(&out_dir)?;
-    let mut entries = Vec::new();
     let mut rep = ExportReport::default();
-    for (n, (k, path)) in frames.iter().enumerate() {
-        if n % every.max(1) != 0 {
+    let fluid = frame::list(run_dir)?;
+    let structures = frame::list_structures(run_dir)?;
+    let mut sets: Vec<(&str, Vec<(u64, PathBuf)>)> = vec![("structure", structures)];
+    if !fluid.is_empty() || sets[0].1.is_empty() {
+        sets.insert(0, ("fluid", fluid));
+    }
+    for (what, files) in sets {
+        if what == "structure" && files.is_empty() {
             continue;
         }
-        match frame::read(path) {
-            Ok(f) => {
-                let name = format!("fluid_{k:06}.vtu");
-                frame::write_atomic(
-                    &out_dir.join(&name),
-                    unstructured_grid(&f, sel, ascii).as_bytes(),
-                )?;
-                entries.push((f.time, format!("vtk/{name}")));
-                rep.frames += 1;
+        let mut entries = Vec::new();
+        for (n, (k, path)) in files.iter().enumerate() {
+            if n % every.max(1) != 0 {
+                continue;
             }
-            Err(e) => rep.skipped.push((path.clone(), e.to_string())),
+            let made = if what == "fluid" {
+                frame::read(path).map(|f| (f.time, unstructured_grid(&f, sel, ascii)))
+            } else {
+                frame::read_structures(path).map(|f| (f.time, structure_grid(&f, ascii)))
+            };
+            match made {
+                Ok((time, text)) => {
+                    let name = format!("{what}_{k:06}.vtu");
+                    frame::write_atomic(&out_dir.join(&name), text.as_bytes())?;
+                    entries.push((time, format!("vtk/{name}")));
+                    rep.frames += 1;
+                }
+                Err(e) => rep.skipped.push((path.clone(), e.to_string())),
+            }
         }
+        let pvd = run_dir.join(format!("{what}.pvd"));
+        frame::write_atomic(&pvd, collection(&entries).as_bytes())?;
+        rep.pvds.push(pvd);
     }
-    rep.pvd = run_dir.join("fluid.pvd");
-    frame::write_atomic(&rep.pvd, collection(&entries).as_bytes())?;
     Ok(rep)
 }
 

@@ -19,7 +19,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Write RUN/vtk/fluid_NNNNNN.vtu per frame and RUN/fluid.pvd (works on a running or killed run).
+    /// Write RUN/vtk/fluid_NNNNNN.vtu per frame and RUN/fluid.pvd, and structure_NNNNNN.vtu and RUN/structure.pvd for runs with bodies (works on a running or killed run).
     Vtk {
         run: PathBuf,
         /// Only every N-th frame.
@@ -57,10 +57,12 @@ fn main() -> ExitCode {
                     for (p, why) in &rep.skipped {
                         eprintln!("warning: skipped {}: {why}", p.display());
                     }
+                    let pvds: Vec<String> =
+                        rep.pvds.iter().map(|p| p.display().to_string()).collect();
                     eprintln!(
                         "wrote {} frames; open {} in ParaView",
                         rep.frames,
-                        rep.pvd.display()
+                        pvds.join(" and ")
                     );
                     ExitCode::SUCCESS
                 }

@@ -1,0 +1,902 @@
+//! A structure: a rigid body frame (Eqs. 16-20) carrying an optional elastic
+//! model (Eqs. 14, 21-22), with moorings and applied loads.
+//!
+//! Rigid-flexible coupling: a material point sits at X = X_c + A (r0 + v)
+//! (Eqs. 16, 21), v = N u (Eq. 22). The elastic field u lives in the body
+//! frame; the frame's acceleration enters it as inertial loads
+//! -M (a_c + alpha x r + omega x (omega x r) + 2 omega x u'), all in body
+//! axes, and the rigid modes of u are removed by the constraints the case
+//! names, so rigid motion and deformation never double count. The rigid
+//! motion itself follows the total external force on the body (the paper's
+//! choice: the body's mass and inertia are those of the undeformed body).
+
+use crate::beam::{Beam, MassModel};
+use crate::hexahedron::Solid;
+use crate::mooring::Mooring;
+use crate::newmark::{LinearSolver, Newmark, NewmarkError, NewmarkParams};
+use crate::rigid::RigidBody;
+use crate::sparse::Csr;
+use nalgebra::{DMatrix, Matrix3, Vector3};
+
+/// The elastic model of a body.
+#[derive(Clone, Debug)]
+pub enum ElasticModel {
+    Beam(Beam),
+    Solid(Solid),
+}
+
+impl ElasticModel {
+    pub fn dofs_per_node(&self) -> usize {
+        match self {
+            ElasticModel::Beam(b) => b.dofs_per_node(),
+            ElasticModel::Solid(s) => s.dofs_per_node(),
+        }
+    }
+    pub fn n_nodes(&self) -> usize {
+        match self {
+            ElasticModel::Beam(b) => b.n_nodes(),
+            ElasticModel::Solid(s) => s.n_nodes(),
+        }
+    }
+    pub fn n_dofs(&self) -> usize {
+        self.n_nodes() * self.dofs_per_node()
+    }
+    /// Node position in model coordinates.
+    pub fn node_position(&self, i: usize) -> Vector3<f64> {
+        let p = match self {
+            ElasticModel::Beam(b) => b.node_position(i),
+            ElasticModel::Solid(s) => s.node_position(i),
+        };
+        Vector3::new(p[0], p[1], p[2])
+    }
+    /// The model's dimension: 2 for a 2D beam, else 3.
+    pub fn dim(&self) -> usize {
+        match self {
+            ElasticModel::Beam(b) => b.dim,
+            ElasticModel::Solid(_) => 3,
+        }
+    }
+    pub fn rotational_dofs(&self) -> bool {
+        matches!(self, ElasticModel::Beam(_))
+    }
+    pub fn stiffness(&self) -> Csr {
+        match self {
+            ElasticModel::Beam(b) => Csr::from_triplets(&b.stiffness()),
+            ElasticModel::Solid(s) => Csr::from_triplets(&s.stiffness()),
+        }
+    }
+    pub fn mass_matrix(&self) -> Csr {
+        match self {
+            ElasticModel::Beam(b) => Csr::from_triplets(&b.mass_matrix()),
+            ElasticModel::Solid(s) => Csr::from_triplets(&s.mass_matrix()),
+        }
+    }
+    /// The mass matrix of a unit line density (beam) or unit density
+    /// (solid): M_unit q gives the consistent nodal loads of a uniform
+    /// distributed load q (N/m or N/m^3).
+    pub fn unit_mass_matrix(&self) -> Csr {
+        match self {
+            ElasticModel::Beam(b) => {
+                let mut u = b.clone();
+                u.mass = MassModel::Consistent;
+                for s in &mut u.sections {
+                    s.mass_per_length = 1.0;
+                }
+                Csr::from_triplets(&u.mass_matrix())
+            }
+            ElasticModel::Solid(s) => {
+                let mut u = s.clone();
+                u.material.density = 1.0;
+                u.mass = MassModel::Consistent;
+                Csr::from_triplets(&u.mass_matrix())
+            }
+        }
+    }
+    /// Von Mises stress at the nodes (solids; beams have none here).
+    pub fn von_mises(&self, u: &[f64]) -> Option<Vec<f64>> {
+        match self {
+            ElasticModel::Beam(_) => None,
+            ElasticModel::Solid(s) => Some(s.von_mises_nodal(u)),
+        }
+    }
+    /// Translational DOF of node i along axis a (a < dim), and the first
+    /// rotational DOF (beams): 2D (ux, uy, rz), 3D (ux, uy, uz, rx, ry, rz).
+    pub fn dof(&self, node: usize, a: usize) -> usize {
+        node * self.dofs_per_node() + a
+    }
+    /// The rotational DOF of node i about axis a (a = 2 only, in 2D).
+    pub fn rot_dof(&self, node: usize, a: usize) -> Option<usize> {
+        if !self.rotational_dofs() {
+            return None;
+        }
+        let d = self.dim();
+        if d == 2 {
+            (a == 2).then_some(node * 3 + 2)
+        } else {
+            Some(node * 6 + 3 + a)
+        }
+    }
+}
+
+/// How the rigid modes of the elastic field are removed (rigid motion
+/// belongs to the body frame).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Constraints {
+    /// Only the supports the case lists.
+    None,
+    /// Cantilever: every DOF of the first node (beams) or of the nodes on
+    /// the min-x face (solids) fixed.
+    ClampedFirst,
+    /// The paper's choice: translations fixed at both ends.
+    #[default]
+    PinnedEnds,
+    /// Every DOF fixed at both ends.
+    ClampedEnds,
+    /// A statically determinate support, then the rigid part (mass-weighted
+    /// mean translation and rotation) projected out of u.
+    MeanAxis,
+}
+
+/// A load applied at a node, in global axes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NodalLoad {
+    pub node: usize,
+    pub force: Vector3<f64>,
+    /// Moment (beams; rz only in 2D).
+    pub moment: Vector3<f64>,
+    /// Active for from <= t < until.
+    pub from: f64,
+    pub until: f64,
+}
+
+/// When loads are evaluated. `At(t)`: a load of [from, until) is on when
+/// from <= t < until. `Static(t)`: the closed interval, for the state
+/// `initial = "static"` solves: a load with `until = 0` is in the initial
+/// equilibrium and released at t = 0 (a pluck).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LoadTime {
+    At(f64),
+    Static(f64),
+}
+
+impl LoadTime {
+    pub fn on(self, from: f64, until: f64) -> bool {
+        match self {
+            LoadTime::At(t) => t >= from && t < until,
+            LoadTime::Static(t) => t >= from && t <= until,
+        }
+    }
+}
+
+/// A force and moment at the centre of gravity, global axes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RigidLoad {
+    pub force: Vector3<f64>,
+    pub moment: Vector3<f64>,
+    pub from: f64,
+    pub until: f64,
+}
+
+/// A uniform distributed load in global axes: N/m on a beam, N/m^3 on a
+/// solid.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DistributedLoad {
+    pub load: Vector3<f64>,
+    pub from: f64,
+    pub until: f64,
+}
+
+/// The elastic part of a body: model, constraints and Newmark state.
+#[derive(Clone, Debug)]
+pub struct Elastic {
+    pub model: ElasticModel,
+    pub constraints: Constraints,
+    /// Free DOFs (full numbering), in the order of the Newmark system.
+    pub free: Vec<usize>,
+    /// Node positions in the body frame (relative to the centre of gravity).
+    pub r0: Vec<Vector3<f64>>,
+    /// Full mass matrix and unit-density mass matrix (for loads).
+    pub m_full: Csr,
+    pub m_unit: Csr,
+    pub newmark: Newmark,
+    /// Rigid modes (full DOFs x modes) and M-weighted projector pieces, for
+    /// the mean-axis constraint.
+    mean_axis: Option<(DMatrix<f64>, DMatrix<f64>)>,
+}
+
+/// Names of the rigid modes in the order [`rigid_modes`] makes them.
+fn mode_name(dim: usize, k: usize) -> &'static str {
+    if dim == 2 {
+        [
+            "translation along x",
+            "translation along y",
+            "rotation about z",
+        ][k]
+    } else {
+        [
+            "translation along x",
+            "translation along y",
+            "translation along z",
+            "rotation about x",
+            "rotation about y",
+            "rotation about z",
+        ][k]
+    }
+}
+
+/// The rigid-body modes of a model about the body-frame origin: columns
+/// of (full DOFs x 3) in 2D, (full DOFs x 6) in 3D.
+pub fn rigid_modes(model: &ElasticModel, r0: &[Vector3<f64>]) -> DMatrix<f64> {
+    let dim = model.dim();
+    let nm = if dim == 2 { 3 } else { 6 };
+    let mut phi = DMatrix::zeros(model.n_dofs(), nm);
+    for (i, p) in r0.iter().enumerate() {
+        for a in 0..dim {
+            phi[(model.dof(i, a), a)] = 1.0;
+        }
+        if dim == 2 {
+            phi[(model.dof(i, 0), 2)] = -p.y;
+            phi[(model.dof(i, 1), 2)] = p.x;
+            if let Some(r) = model.rot_dof(i, 2) {
+                phi[(r, 2)] = 1.0;
+            }
+        } else {
+            for k in 0..3 {
+                let mut e = Vector3::zeros();
+                e[k] = 1.0;
+                let u = e.cross(p);
+                for a in 0..3 {
+                    phi[(model.dof(i, a), 3 + k)] = u[a];
+                }
+                if let Some(r) = model.rot_dof(i, k) {
+                    phi[(r, 3 + k)] = 1.0;
+                }
+            }
+        }
+    }
+    phi
+}
+
+/// Constrained DOFs (full numbering) of a constraint choice.
+fn constrained_dofs(model: &ElasticModel, c: Constraints) -> Vec<usize> {
+    let n = model.n_nodes();
+    let dim = model.dim();
+    let dpn = model.dofs_per_node();
+    let mut out = Vec::new();
+    // End node sets: beams their first/last node, solids the min/max-x faces.
+    let (first, last): (Vec<usize>, Vec<usize>) = match model {
+        ElasticModel::Beam(_) => (vec![0], vec![n - 1]),
+        ElasticModel::Solid(_) => {
+            let xs: Vec<f64> = (0..n).map(|i| model.node_position(i).x).collect();
+            let lo = xs.iter().cloned().fold(f64::INFINITY, f64::min);
+            let hi = xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+            let tol = 1e-9 * (hi - lo).abs().max(1e-12);
+            (
+                (0..n).filter(|&i| (xs[i] - lo).abs() <= tol).collect(),
+                (0..n).filter(|&i| (xs[i] - hi).abs() <= tol).collect(),
+            )
+        }
+    };
+    let all = |nodes: &[usize], out: &mut Vec<usize>| {
+        for &i in nodes {
+            out.extend((0..dpn).map(|a| i * dpn + a));
+        }
+    };
+    let trans = |nodes: &[usize], out: &mut Vec<usize>| {
+        for &i in nodes {
+            out.extend((0..dim).map(|a| model.dof(i, a)));
+        }
+    };
+    match c {
+        Constraints::None => {}
+        Constraints::ClampedFirst => all(&first, &mut out),
+        Constraints::PinnedEnds => {
+            trans(&first, &mut out);
+            trans(&last, &mut out);
+        }
+        Constraints::ClampedEnds => {
+            all(&first, &mut out);
+            all(&last, &mut out);
+        }
+        Constraints::MeanAxis => {
+            // A statically determinate support: the projection does the rest.
+            let a = first[0];
+            let b = *last.last().unwrap_or(&a);
+            match model {
+                ElasticModel::Beam(_) if dim == 2 => {
+                    out.extend([model.dof(a, 0), model.dof(a, 1), model.dof(b, 1)]);
+                }
+                ElasticModel::Beam(_) => {
+                    out.extend((0..3).map(|k| model.dof(a, k)));
+                    out.extend(model.rot_dof(a, 0));
+                    out.extend([model.dof(b, 1), model.dof(b, 2)]);
+                }
+                ElasticModel::Solid(_) => {
+                    // 3-2-1: all of node a, y and z of node b, and z of a
+                    // third node off the a-b line.
+                    out.extend((0..3).map(|k| model.dof(a, k)));
+                    out.extend([model.dof(b, 1), model.dof(b, 2)]);
+                    let pa = model.node_position(a);
+                    let ab = model.node_position(b) - pa;
+                    let c3 = (0..n)
+                        .max_by(|&i, &j| {
+                            let di = ab.cross(&(model.node_position(i) - pa)).norm();
+                            let dj = ab.cross(&(model.node_position(j) - pa)).norm();
+                            di.total_cmp(&dj)
+                        })
+                        .unwrap_or(a);
+                    let d3 = ab.cross(&(model.node_position(c3) - pa));
+                    // Fix the component normal to the plane through a, b, c3.
+                    let axis = if d3.y.abs() > d3.z.abs() { 2 } else { 1 };
+                    out.push(model.dof(c3, axis));
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Why a body cannot be built.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BodyError {
+    pub body: String,
+    pub message: String,
+}
+
+impl std::fmt::Display for BodyError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "body `{}`: {}", self.body, self.message)
+    }
+}
+
+impl Elastic {
+    /// Assembles the model, applies the constraints plus the listed extra
+    /// supports (full DOF numbers), checks that no rigid mode is left free
+    /// and factorises the effective stiffness for step `dt`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        name: &str,
+        model: ElasticModel,
+        constraints: Constraints,
+        supports: &[usize],
+        cg: Vector3<f64>,
+        rayleigh: (f64, f64),
+        params: NewmarkParams,
+        solver: LinearSolver,
+        dt: f64,
+    ) -> Result<Elastic, BodyError> {
+        let err = |m: String| BodyError {
+            body: name.to_owned(),
+            message: m,
+        };
+        let n = model.n_dofs();
+        let r0: Vec<Vector3<f64>> = (0..model.n_nodes())
+            .map(|i| model.node_position(i) - cg)
+            .collect();
+        let mut fixed = vec![false; n];
+        for d in constrained_dofs(&model, constraints)
+            .into_iter()
+            .chain(supports.iter().copied())
+        {
+            if d >= n {
+                return Err(err(format!(
+                    "support DOF {d} is beyond the model's {n} DOFs"
+                )));
+            }
+            fixed[d] = true;
+        }
+        // No rigid mode may survive the supports: the rows of the modes at
+        // the fixed DOFs must have full column rank.
+        let phi = rigid_modes(&model, &r0);
+        let rows: Vec<usize> = (0..n).filter(|&d| fixed[d]).collect();
+        let nm = phi.ncols();
+        let pc = DMatrix::from_fn(rows.len(), nm, |i, j| phi[(rows[i], j)]);
+        let scale = r0.iter().map(|p| p.norm()).fold(1.0f64, f64::max);
+        let rank = if rows.is_empty() {
+            0
+        } else {
+            pc.clone().svd(false, false).rank(1e-9 * scale)
+        };
+        if rank < nm {
+            let free_modes: Vec<&str> = (0..nm)
+                .filter(|&j| (0..rows.len()).all(|i| pc[(i, j)] == 0.0))
+                .map(|j| mode_name(model.dim(), j))
+                .collect();
+            let what = if free_modes.is_empty() {
+                "a rigid rotation".to_string()
+            } else {
+                free_modes.join(", ")
+            };
+            return Err(err(format!(
+                "the structure is singular: its supports leave {what} free ({rank} of {nm} rigid modes held); \
+                 set `constraints = \"pinned-ends\"` (the paper's), \"clamped-first\", \"clamped-ends\" or \
+                 \"mean-axis\", or add [[bodies.supports]]"
+            )));
+        }
+        let free: Vec<usize> = (0..n).filter(|&d| !fixed[d]).collect();
+        let k_full = model.stiffness();
+        let m_full = model.mass_matrix();
+        let m_unit = model.unit_mass_matrix();
+        let newmark = Newmark::new(
+            m_full.submatrix(&free),
+            k_full.submatrix(&free),
+            rayleigh,
+            params,
+            solver,
+            dt,
+        )
+        .map_err(|e| err(format!("the structural matrices cannot be factorised: {e}")))?;
+        let mean_axis = (constraints == Constraints::MeanAxis).then(|| {
+            // u_rigid = Phi (Phi' M Phi)^-1 Phi' M u
+            let mphi = DMatrix::from_fn(n, nm, |i, j| {
+                let col: Vec<f64> = (0..n).map(|r| phi[(r, j)]).collect();
+                let mut out = vec![0.0; n];
+                m_full.mul_vec(&col, &mut out);
+                out[i]
+            });
+            let g = phi.transpose() * &mphi;
+            let ginv = g.try_inverse().unwrap_or_else(|| DMatrix::identity(nm, nm));
+            (phi.clone(), mphi * ginv.transpose())
+        });
+        Ok(Elastic {
+            model,
+            constraints,
+            free,
+            r0,
+            m_full,
+            m_unit,
+            newmark,
+            mean_axis,
+        })
+    }
+
+    pub fn n_dofs(&self) -> usize {
+        self.model.n_dofs()
+    }
+
+    fn expand(&self, reduced: &[f64]) -> Vec<f64> {
+        let mut full = vec![0.0; self.n_dofs()];
+        for (k, &d) in self.free.iter().enumerate() {
+            full[d] = reduced[k];
+        }
+        full
+    }
+
+    fn remove_rigid(&self, mut full: Vec<f64>) -> Vec<f64> {
+        if let Some((phi, w)) = &self.mean_axis {
+            // coefficients c = W' u, with W = M Phi (Phi' M Phi)^-T
+            let u = nalgebra::DVector::from_column_slice(&full);
+            let c = w.transpose() * &u;
+            let r = phi * c;
+            for (x, y) in full.iter_mut().zip(r.iter()) {
+                *x -= y;
+            }
+        }
+        full
+    }
+
+    /// Elastic displacement (full DOFs, body frame).
+    pub fn displacement(&self) -> Vec<f64> {
+        self.remove_rigid(self.expand(&self.newmark.u))
+    }
+
+    /// Elastic velocity (full DOFs, body frame).
+    pub fn velocity(&self) -> Vec<f64> {
+        self.remove_rigid(self.expand(&self.newmark.v))
+    }
+
+    fn reduce(&self, full: &[f64]) -> Vec<f64> {
+        self.free.iter().map(|&d| full[d]).collect()
+    }
+
+    /// Full-DOF nodal field with a translation per node and, on rotational
+    /// DOFs, a rotation vector (body axes).
+    fn nodal_field(&self, trans: impl Fn(usize) -> Vector3<f64>, rot: Vector3<f64>) -> Vec<f64> {
+        let m = &self.model;
+        let dim = m.dim();
+        let mut f = vec![0.0; m.n_dofs()];
+        for i in 0..m.n_nodes() {
+            let t = trans(i);
+            for a in 0..dim {
+                f[m.dof(i, a)] = t[a];
+            }
+            for a in 0..3 {
+                if let Some(r) = m.rot_dof(i, a) {
+                    f[r] = rot[a];
+                }
+            }
+        }
+        f
+    }
+
+    fn times(mat: &Csr, x: &[f64]) -> Vec<f64> {
+        let mut y = vec![0.0; x.len()];
+        mat.mul_vec(x, &mut y);
+        y
+    }
+
+    /// The load vector (full DOFs, body axes) at time t: applied loads,
+    /// gravity and the frame's inertial loads.
+    pub fn load(&self, frame: &FrameState, loads: &BodyLoads, when: LoadTime) -> Vec<f64> {
+        let m = &self.model;
+        let rt = frame.rotation.transpose();
+        let mut f = vec![0.0; m.n_dofs()];
+        let mut add = |v: Vec<f64>, s: f64| {
+            for (a, b) in f.iter_mut().zip(v) {
+                *a += s * b;
+            }
+        };
+        // Frame acceleration field at the nodes, body axes; gravity enters
+        // as the opposite of a frame acceleration.
+        let ac = rt * (frame.acceleration - loads.gravity);
+        let al = rt * frame.angular_acceleration;
+        let om = rt * frame.omega;
+        let vel = self.velocity();
+        let dim = m.dim();
+        let acc = self.nodal_field(
+            |i| {
+                let r = self.r0[i];
+                let mut vi = Vector3::zeros();
+                for a in 0..dim {
+                    vi[a] = vel[m.dof(i, a)];
+                }
+                ac + al.cross(&r) + om.cross(&om.cross(&r)) + 2.0 * om.cross(&vi)
+            },
+            al,
+        );
+        add(Self::times(&self.m_full, &acc), -1.0);
+        for d in &loads.distributed {
+            if when.on(d.from, d.until) {
+                let q = rt * d.load;
+                add(
+                    Self::times(&self.m_unit, &self.nodal_field(|_| q, Vector3::zeros())),
+                    1.0,
+                );
+            }
+        }
+        for l in &loads.nodal {
+            if when.on(l.from, l.until) && l.node < m.n_nodes() {
+                let fb = rt * l.force;
+                for a in 0..dim {
+                    f[m.dof(l.node, a)] += fb[a];
+                }
+                let mb = rt * l.moment;
+                for a in 0..3 {
+                    if let Some(r) = m.rot_dof(l.node, a) {
+                        f[r] += mb[a];
+                    }
+                }
+            }
+        }
+        f
+    }
+
+    /// Total force and moment (global, about the cg) of the applied loads.
+    pub fn applied_resultant(
+        &self,
+        frame: &FrameState,
+        loads: &BodyLoads,
+        when: LoadTime,
+    ) -> (Vector3<f64>, Vector3<f64>) {
+        let m = &self.model;
+        let mut force = Vector3::zeros();
+        let mut moment = Vector3::zeros();
+        for d in &loads.distributed {
+            if when.on(d.from, d.until) {
+                let q = frame.rotation.transpose() * d.load;
+                let fv = Self::times(&self.m_unit, &self.nodal_field(|_| q, Vector3::zeros()));
+                for i in 0..m.n_nodes() {
+                    let mut fi = Vector3::zeros();
+                    for a in 0..m.dim() {
+                        fi[a] = fv[m.dof(i, a)];
+                    }
+                    let fg = frame.rotation * fi;
+                    force += fg;
+                    moment += (frame.rotation * self.r0[i]).cross(&fg);
+                }
+            }
+        }
+        for l in &loads.nodal {
+            if when.on(l.from, l.until) && l.node < m.n_nodes() {
+                force += l.force;
+                moment += (frame.rotation * self.r0[l.node]).cross(&l.force) + l.moment;
+            }
+        }
+        (force, moment)
+    }
+
+    /// Static equilibrium under the loads at time t (frame at rest).
+    pub fn solve_static(
+        &mut self,
+        frame: &FrameState,
+        loads: &BodyLoads,
+        t: f64,
+    ) -> Result<(), NewmarkError> {
+        let f = self.reduce(&self.load(frame, loads, LoadTime::Static(t)));
+        self.newmark.solve_static(&f)
+    }
+
+    /// One Newmark step to time t (the loads at the step's end).
+    pub fn step(
+        &mut self,
+        frame: &FrameState,
+        loads: &BodyLoads,
+        t: f64,
+    ) -> Result<(), NewmarkError> {
+        let f = self.reduce(&self.load(frame, loads, LoadTime::At(t)));
+        self.newmark.step(&f)
+    }
+
+    /// Consistent initial acceleration at t = 0.
+    pub fn initialise(
+        &mut self,
+        frame: &FrameState,
+        loads: &BodyLoads,
+    ) -> Result<(), NewmarkError> {
+        let f = self.reduce(&self.load(frame, loads, LoadTime::At(0.0)));
+        self.newmark.initialise(&f)
+    }
+
+    /// Total mass (kg): 1' M 1 along x.
+    pub fn total_mass(&self) -> f64 {
+        let t = self.nodal_field(|_| Vector3::new(1.0, 0.0, 0.0), Vector3::zeros());
+        Self::times(&self.m_full, &t)
+            .iter()
+            .enumerate()
+            .filter(|(d, _)| d % self.model.dofs_per_node() == 0)
+            .map(|(_, x)| x)
+            .sum()
+    }
+}
+
+/// Mass, centre of gravity (model coordinates) and inertia about it (body
+/// axes) of an elastic model: nodal masses from the mass matrix times a
+/// unit translation, plus for beams the sections' own rotary inertia
+/// (mass_per_length I / A).
+pub fn mass_properties(model: &ElasticModel) -> (f64, Vector3<f64>, Matrix3<f64>) {
+    let m = model.mass_matrix();
+    let n = model.n_nodes();
+    let mut t = vec![0.0; model.n_dofs()];
+    for i in 0..n {
+        t[model.dof(i, 0)] = 1.0;
+    }
+    let mut y = vec![0.0; t.len()];
+    m.mul_vec(&t, &mut y);
+    let mi: Vec<f64> = (0..n).map(|i| y[model.dof(i, 0)]).collect();
+    let total: f64 = mi.iter().sum();
+    let cg = (0..n).fold(Vector3::zeros(), |a, i| a + mi[i] * model.node_position(i))
+        / total.max(f64::MIN_POSITIVE);
+    let mut inertia = Matrix3::zeros();
+    for (i, m) in mi.iter().enumerate() {
+        let p = model.node_position(i) - cg;
+        inertia += *m * (Matrix3::identity() * p.norm_squared() - p * p.transpose());
+    }
+    if let ElasticModel::Beam(b) = model {
+        for (i, s) in b.sections.iter().enumerate() {
+            let iy = s.second_moment;
+            let iz = s.second_moment_lateral.unwrap_or(iy);
+            let r = mi[i] / s.area;
+            if b.dim == 2 {
+                inertia[(2, 2)] += r * iy;
+            } else {
+                inertia[(0, 0)] += r * (iy + iz);
+                inertia[(1, 1)] += r * iy;
+                inertia[(2, 2)] += r * iz;
+            }
+        }
+    }
+    (total, cg, inertia)
+}
+
+/// The frame's kinematics that the elastic model needs (global axes).
+#[derive(Clone, Debug)]
+pub struct FrameState {
+    pub rotation: Matrix3<f64>,
+    pub acceleration: Vector3<f64>,
+    pub angular_acceleration: Vector3<f64>,
+    pub omega: Vector3<f64>,
+}
+
+impl FrameState {
+    pub fn of(r: &RigidBody) -> FrameState {
+        FrameState {
+            rotation: r.rotation(),
+            acceleration: r.acceleration,
+            angular_acceleration: r.angular_acceleration,
+            omega: r.omega,
+        }
+    }
+}
+
+/// A body's applied loads and the gravity it feels.
+#[derive(Clone, Debug, Default)]
+pub struct BodyLoads {
+    pub nodal: Vec<NodalLoad>,
+    pub distributed: Vec<DistributedLoad>,
+    /// Gravity acting on the body (zero vector when the case turns it off).
+    pub gravity: Vector3<f64>,
+    /// Force and moment at the centre of gravity (global).
+    pub at_cg: Vec<RigidLoad>,
+}
+
+/// A structure: rigid frame, elastic model, moorings, loads.
+#[derive(Clone, Debug)]
+pub struct Body {
+    pub name: String,
+    pub rigid: RigidBody,
+    pub elastic: Option<Elastic>,
+    pub moorings: Vec<Mooring>,
+    pub loads: BodyLoads,
+    /// Where the model origin sits relative to the cg (body frame): node
+    /// i is at cg + A (r0_i + u_i).
+    pub model_origin: Vector3<f64>,
+    /// Nodes written to nodes.csv: (name, node).
+    pub output_nodes: Vec<(String, usize)>,
+    /// Last step's external force and moment other than gravity (global).
+    pub applied_force: Vector3<f64>,
+    pub applied_moment: Vector3<f64>,
+}
+
+impl Body {
+    /// Force and moment about the cg (global) on the body in state `rigid`
+    /// at time t, gravity included, plus an external contribution (the
+    /// fluid's, Eqs. 19-20). Returns (total, applied without gravity).
+    #[allow(clippy::type_complexity)]
+    pub fn resultant(
+        &self,
+        rigid: &RigidBody,
+        t: f64,
+        external: (Vector3<f64>, Vector3<f64>),
+    ) -> ((Vector3<f64>, Vector3<f64>), (Vector3<f64>, Vector3<f64>)) {
+        let (mut f, mut m) = external;
+        for moor in &self.moorings {
+            let (fm, mm) = moor.force_on(rigid);
+            f += fm;
+            m += mm;
+        }
+        for l in &self.loads.at_cg {
+            if LoadTime::At(t).on(l.from, l.until) {
+                f += l.force;
+                m += l.moment;
+            }
+        }
+        if let Some(e) = &self.elastic {
+            let (fa, ma) =
+                e.applied_resultant(&FrameState::of(rigid), &self.loads, LoadTime::At(t));
+            f += fa;
+            m += ma;
+        }
+        let applied = (f, m);
+        let total = (f + rigid.mass * self.loads.gravity, m);
+        (total, applied)
+    }
+
+    /// One structural step of length dt from time t, with an external force
+    /// and moment (global, about the cg) held over the step. The rigid
+    /// motion is velocity Verlet: moorings and loads are evaluated again at
+    /// the step's end (energy-stable springs).
+    pub fn step(
+        &mut self,
+        t: f64,
+        dt: f64,
+        external: (Vector3<f64>, Vector3<f64>),
+    ) -> Result<(), BodyError> {
+        let (_, (fa, ma)) = self.resultant(&self.rigid, t, external);
+        self.applied_force = fa;
+        self.applied_moment = ma;
+        let mut rigid = self.rigid.clone();
+        let mut calls = 0;
+        rigid.step_with(dt, |r| {
+            // First call: the state at t; second: at t + dt.
+            let tt = if calls == 0 { t } else { t + dt };
+            calls += 1;
+            self.resultant(r, tt, external).0
+        });
+        self.rigid = rigid;
+        let frame = FrameState::of(&self.rigid);
+        if let Some(e) = &mut self.elastic {
+            if (e.newmark.dt - dt).abs() > 1e-12 * dt {
+                e.newmark.set_dt(dt).map_err(|er| BodyError {
+                    body: self.name.clone(),
+                    message: format!("{er}"),
+                })?;
+            }
+            e.step(&frame, &self.loads, t + dt)
+                .map_err(|er| BodyError {
+                    body: self.name.clone(),
+                    message: format!("structural step failed at t = {:.6} s: {er}", t + dt),
+                })?;
+        }
+        let finite = self.rigid.position.iter().all(|x| x.is_finite())
+            && self.rigid.velocity.iter().all(|x| x.is_finite())
+            && self.rigid.omega.iter().all(|x| x.is_finite());
+        if !finite {
+            return Err(BodyError {
+                body: self.name.clone(),
+                message: format!("the rigid motion is not finite at t = {:.6} s", t + dt),
+            });
+        }
+        Ok(())
+    }
+
+    /// Global position of node i (deformed).
+    pub fn node_global(&self, i: usize, u: &[f64]) -> Vector3<f64> {
+        let e = self.elastic.as_ref().expect("elastic body");
+        let m = &e.model;
+        let mut d = Vector3::zeros();
+        for a in 0..m.dim() {
+            d[a] = u[m.dof(i, a)];
+        }
+        self.rigid.to_global(&(e.r0[i] + d))
+    }
+}
+
+impl Body {
+    pub fn kind_name(&self) -> &'static str {
+        match &self.elastic {
+            None => "rigid",
+            Some(e) => match e.model {
+                ElasticModel::Beam(_) => "beam",
+                ElasticModel::Solid(_) => "solid",
+            },
+        }
+    }
+
+    /// Elastic displacement and rotation of node i (body frame); zeros for
+    /// what the model lacks.
+    pub fn node_motion(&self, i: usize, u: &[f64]) -> ([f64; 3], [f64; 3]) {
+        let e = self.elastic.as_ref().expect("elastic body");
+        let m = &e.model;
+        let mut d = [0.0; 3];
+        let mut r = [0.0; 3];
+        for (a, x) in d.iter_mut().enumerate().take(m.dim()) {
+            *x = u[m.dof(i, a)];
+        }
+        for (a, x) in r.iter_mut().enumerate() {
+            if let Some(k) = m.rot_dof(i, a) {
+                *x = u[k];
+            }
+        }
+        (d, r)
+    }
+
+    /// The body in a structure frame.
+    pub fn snapshot(&self) -> crate::frame::BodyFrame {
+        let p = self.rigid.position;
+        let mut bf = crate::frame::BodyFrame {
+            name: self.name.clone(),
+            kind: self.kind_name().into(),
+            cg: [p.x, p.y, p.z],
+            euler_angles: self.rigid.euler_angles(),
+            points: vec![[p.x, p.y, p.z]],
+            displacement: vec![[0.0; 3]],
+            rotation: Vec::new(),
+            von_mises: Vec::new(),
+            cells: Vec::new(),
+        };
+        if let Some(e) = &self.elastic {
+            let u = e.displacement();
+            let n = e.model.n_nodes();
+            bf.points = (0..n)
+                .map(|i| {
+                    let x = self.node_global(i, &u);
+                    [x.x, x.y, x.z]
+                })
+                .collect();
+            let motion: Vec<_> = (0..n).map(|i| self.node_motion(i, &u)).collect();
+            bf.displacement = motion.iter().map(|m| m.0).collect();
+            match &e.model {
+                ElasticModel::Beam(_) => {
+                    bf.rotation = motion.iter().map(|m| m.1).collect();
+                    bf.cells = (1..n).map(|i| vec![i - 1, i]).collect();
+                }
+                ElasticModel::Solid(s) => {
+                    bf.von_mises = s.von_mises_nodal(&u);
+                    bf.cells = s.mesh.elements.iter().map(|c| c.to_vec()).collect();
+                }
+            }
+        }
+        bf
+    }
+}

@@ -1,0 +1,276 @@
+//! Newmark-beta time integration of the structural equation of motion,
+//! M u'' + C u' + K u = F (Eq. 14), with Rayleigh damping C = alpha M +
+//! beta K (Eq. 15).
+//!
+//! The matrices are constant in the body frame, so the effective stiffness
+//! K + a0 M + a1 C is factorised once (sparse Cholesky) and each step is
+//! one back-substitution. The paper's solver, BiCGSTAB, stays available as a
+//! cross-check (`LinearSolver::Bicgstab`).
+
+use crate::sparse::{bicgstab, Cholesky, Csr, FactorError};
+use serde::{Deserialize, Serialize};
+
+/// Newmark's beta and gamma. The default (1/4, 1/2) is the average
+/// acceleration rule: unconditionally stable, no numerical damping.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NewmarkParams {
+    pub beta: f64,
+    pub gamma: f64,
+}
+
+impl Default for NewmarkParams {
+    fn default() -> Self {
+        NewmarkParams {
+            beta: 0.25,
+            gamma: 0.5,
+        }
+    }
+}
+
+impl NewmarkParams {
+    /// Refuses parameters outside the unconditionally stable range
+    /// (gamma >= 1/2, beta >= (gamma + 1/2)^2 / 4).
+    pub fn validate(&self) -> Result<(), String> {
+        let NewmarkParams { beta, gamma } = *self;
+        if !(beta.is_finite() && gamma.is_finite() && beta > 0.0) {
+            return Err(format!(
+                "newmark beta = {beta}, gamma = {gamma}: both must be finite, beta > 0 (default 0.25, 0.5)"
+            ));
+        }
+        if gamma < 0.5 || beta < 0.25 * (gamma + 0.5).powi(2) - 1e-12 {
+            return Err(format!(
+                "newmark beta = {beta}, gamma = {gamma} is not unconditionally stable: use gamma >= 0.5 \
+                 and beta >= (gamma + 0.5)^2 / 4 (default: 0.25, 0.5, the average acceleration rule)"
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// How the effective system is solved each step.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LinearSolver {
+    /// Factorise once, back-substitute each step.
+    #[default]
+    Cholesky,
+    /// Jacobi-preconditioned BiCGSTAB every step (the paper's choice).
+    Bicgstab,
+}
+
+/// Why a structural solve failed.
+#[derive(Clone, Debug, PartialEq)]
+pub enum NewmarkError {
+    Factor(FactorError),
+    /// BiCGSTAB did not reach its tolerance.
+    NotConverged {
+        iterations: usize,
+    },
+    NonFinite,
+}
+
+impl std::fmt::Display for NewmarkError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            NewmarkError::Factor(e) => write!(f, "{e}"),
+            NewmarkError::NotConverged { iterations } => write!(
+                f,
+                "BiCGSTAB did not converge in {iterations} iterations; use solver = \"cholesky\""
+            ),
+            NewmarkError::NonFinite => write!(f, "the structural solution is not finite"),
+        }
+    }
+}
+
+impl From<FactorError> for NewmarkError {
+    fn from(e: FactorError) -> Self {
+        NewmarkError::Factor(e)
+    }
+}
+
+/// The Newmark coefficients a0..a5 for a step dt (Bathe's notation).
+fn coefficients(p: NewmarkParams, dt: f64) -> [f64; 6] {
+    let NewmarkParams { beta, gamma } = p;
+    [
+        1.0 / (beta * dt * dt),
+        gamma / (beta * dt),
+        1.0 / (beta * dt),
+        1.0 / (2.0 * beta) - 1.0,
+        gamma / beta - 1.0,
+        0.5 * dt * (gamma / beta - 2.0),
+    ]
+}
+
+/// y += s x.
+fn axpy(s: f64, x: &[f64], y: &mut [f64]) {
+    for (yi, xi) in y.iter_mut().zip(x) {
+        *yi += s * xi;
+    }
+}
+
+/// Eq. 14 on the free DOFs of one structure: matrices, state and the
+/// factorised effective stiffness.
+#[derive(Clone, Debug)]
+pub struct Newmark {
+    pub params: NewmarkParams,
+    pub solver: LinearSolver,
+    /// Rayleigh coefficients of Eq. 15.
+    pub rayleigh: (f64, f64),
+    pub m: Csr,
+    pub k: Csr,
+    pub c: Csr,
+    pub dt: f64,
+    keff: Csr,
+    factor: Option<Cholesky>,
+    pub u: Vec<f64>,
+    pub v: Vec<f64>,
+    pub a: Vec<f64>,
+    /// Scratch for the right-hand side.
+    rhs: Vec<f64>,
+    tmp: Vec<f64>,
+    /// BiCGSTAB iterations of the last step (0 with Cholesky).
+    pub last_iterations: usize,
+}
+
+impl Newmark {
+    /// Starts at rest; the effective stiffness for step `dt` is factorised here.
+    pub fn new(
+        m: Csr,
+        k: Csr,
+        rayleigh: (f64, f64),
+        params: NewmarkParams,
+        solver: LinearSolver,
+        dt: f64,
+    ) -> Result<Newmark, NewmarkError> {
+        let n = k.n;
+        let c = Csr::linear_combination(rayleigh.0, &m, rayleigh.1, &k);
+        let mut s = Newmark {
+            params,
+            solver,
+            rayleigh,
+            keff: k.clone(),
+            m,
+            k,
+            c,
+            dt,
+            factor: None,
+            u: vec![0.0; n],
+            v: vec![0.0; n],
+            a: vec![0.0; n],
+            rhs: vec![0.0; n],
+            tmp: vec![0.0; n],
+            last_iterations: 0,
+        };
+        s.set_dt(dt)?;
+        Ok(s)
+    }
+
+    pub fn n(&self) -> usize {
+        self.k.n
+    }
+
+    /// Changes the step; refactorises the effective stiffness.
+    pub fn set_dt(&mut self, dt: f64) -> Result<(), NewmarkError> {
+        let [a0, a1, ..] = coefficients(self.params, dt);
+        let km = Csr::linear_combination(1.0, &self.k, a0, &self.m);
+        self.keff = Csr::linear_combination(1.0, &km, a1, &self.c);
+        self.factor = match self.solver {
+            LinearSolver::Cholesky => Some(Cholesky::factor(&self.keff)?),
+            LinearSolver::Bicgstab => None,
+        };
+        self.dt = dt;
+        Ok(())
+    }
+
+    /// The acceleration consistent with the current u, v and load f:
+    /// M a = f - C v - K u.
+    pub fn initialise(&mut self, f: &[f64]) -> Result<(), NewmarkError> {
+        let mut r = f.to_vec();
+        self.c.mul_vec(&self.v, &mut self.tmp);
+        axpy(-1.0, &self.tmp, &mut r);
+        self.k.mul_vec(&self.u, &mut self.tmp);
+        axpy(-1.0, &self.tmp, &mut r);
+        let mut mf = Cholesky::factor(&self.m)?;
+        mf.solve_in_place(&mut r);
+        if r.iter().any(|x| !x.is_finite()) {
+            return Err(NewmarkError::NonFinite);
+        }
+        self.a = r;
+        Ok(())
+    }
+
+    /// One step of length `self.dt` to the load `f` at the step's end.
+    pub fn step(&mut self, f: &[f64]) -> Result<(), NewmarkError> {
+        let n = self.n();
+        let [a0, a1, a2, a3, a4, a5] = coefficients(self.params, self.dt);
+        // rhs = f + M (a0 u + a2 v + a3 a) + C (a1 u + a4 v + a5 a)
+        for i in 0..n {
+            self.tmp[i] = a0 * self.u[i] + a2 * self.v[i] + a3 * self.a[i];
+        }
+        self.m.mul_vec(&self.tmp, &mut self.rhs);
+        axpy(1.0, f, &mut self.rhs);
+        if self.rayleigh != (0.0, 0.0) {
+            let mut w = vec![0.0; n];
+            for i in 0..n {
+                self.tmp[i] = a1 * self.u[i] + a4 * self.v[i] + a5 * self.a[i];
+            }
+            self.c.mul_vec(&self.tmp, &mut w);
+            axpy(1.0, &w, &mut self.rhs);
+        }
+        let mut u_new = self.rhs.clone();
+        match &mut self.factor {
+            Some(fac) => {
+                fac.solve_in_place(&mut u_new);
+                self.last_iterations = 0;
+            }
+            None => {
+                u_new.copy_from_slice(&self.u);
+                let (it, ok) = bicgstab(&self.keff, &self.rhs, &mut u_new, 1e-12, 10 * n + 100);
+                self.last_iterations = it;
+                if !ok {
+                    return Err(NewmarkError::NotConverged { iterations: it });
+                }
+            }
+        }
+        if u_new.iter().any(|x| !x.is_finite()) {
+            return Err(NewmarkError::NonFinite);
+        }
+        let (g, dt) = (self.params.gamma, self.dt);
+        for (((u, v), a), un) in self
+            .u
+            .iter_mut()
+            .zip(&mut self.v)
+            .zip(&mut self.a)
+            .zip(&u_new)
+        {
+            let a_new = a0 * (un - *u) - a2 * *v - a3 * *a;
+            *v += dt * ((1.0 - g) * *a + g * a_new);
+            *a = a_new;
+            *u = *un;
+        }
+        Ok(())
+    }
+
+    /// Kinetic and strain energy, 1/2 v'Mv and 1/2 u'Ku (J).
+    pub fn energy(&self) -> (f64, f64) {
+        (
+            0.5 * self.m.quad_form(&self.v),
+            0.5 * self.k.quad_form(&self.u),
+        )
+    }
+
+    /// Static equilibrium K u = f, as the state (v = a = 0).
+    pub fn solve_static(&mut self, f: &[f64]) -> Result<(), NewmarkError> {
+        let mut kf = Cholesky::factor(&self.k)?;
+        let mut u = f.to_vec();
+        kf.solve_in_place(&mut u);
+        if u.iter().any(|x| !x.is_finite()) {
+            return Err(NewmarkError::NonFinite);
+        }
+        self.u = u;
+        self.v.iter_mut().for_each(|x| *x = 0.0);
+        self.a.iter_mut().for_each(|x| *x = 0.0);
+        Ok(())
+    }
+}

@@ -1,0 +1,527 @@
+//! The structural solver on its own, against exact answers (issue 3):
+//! beams (Euler-Bernoulli, Timoshenko), natural frequencies measured from
+//! free vibration, Newmark energy and Rayleigh damping, hexahedra, rigid
+//! bodies, moorings, and an elastic body in a moving frame. Every case is a
+//! file in cases/, so what is tested is what users run.
+
+mod common;
+use common::{read_csv, repo, run_case};
+use mps_fem::body::Body;
+use mps_fem::case::Case;
+use mps_fem::run::Outcome;
+use mps_fem::state::Simulation;
+use std::f64::consts::PI;
+use std::path::{Path, PathBuf};
+
+fn case_path(name: &str) -> PathBuf {
+    repo().join("cases").join(name)
+}
+
+fn sim<const D: usize>(name: &str, edit: impl FnOnce(&mut Case)) -> Simulation<D> {
+    let path = case_path(name);
+    let mut case = Case::load(&path).unwrap();
+    edit(&mut case);
+    let text = toml::to_string(&case).unwrap();
+    let case = Case::parse(&text, &path).unwrap();
+    Simulation::<D>::from_case(&case, &path).unwrap()
+}
+
+/// Elastic displacement component `dof` (full numbering) of body 0.
+fn u_of(b: &Body, dof: usize) -> f64 {
+    b.elastic.as_ref().unwrap().displacement()[dof]
+}
+
+/// The steel section of the beam cases: E I and rho A.
+const E: f64 = 2.1e11;
+const I: f64 = 8.333333333333334e-6;
+const RHO_A: f64 = 7850.0 * 0.01;
+
+#[test]
+fn cantilever_tip_load_matches_beam_theory_and_stays_static() {
+    // Tolerance 0.5 % (issue 3); the Hermite element is exact at the nodes.
+    let mut s = sim::<2>("cantilever-tip-2d.toml", |_| {});
+    let exact = -1000.0 / (3.0 * E * I);
+    let tip = 20 * 3 + 1;
+    let u0 = u_of(&s.bodies[0], tip);
+    let err = (u0 - exact).abs() / exact.abs();
+    println!(
+        "EB cantilever tip {u0:.6e} m, exact {exact:.6e} m, error {:.2e}",
+        err
+    );
+    assert!(err < 0.005, "tip deflection error {err}");
+    // Started in equilibrium under a constant load, it must stay there.
+    for _ in 0..100 {
+        s.advance().unwrap();
+    }
+    let drift = (u_of(&s.bodies[0], tip) - u0).abs() / u0.abs();
+    assert!(drift < 1e-9, "a static state drifted by {drift}");
+}
+
+#[test]
+fn thick_timoshenko_cantilever_matches_the_shear_corrected_deflection() {
+    // Tolerance 1 % (issue 3). L = 0.25 m, h = 0.1 m: shear is 12 % of the tip deflection.
+    let s = sim::<2>("timoshenko-thick-2d.toml", |_| {});
+    let (l, p, a) = (0.25f64, 1000.0, 0.01);
+    let g = E / (2.0 * 1.3);
+    let bending = p * l.powi(3) / (3.0 * E * I);
+    let shear = p * l / (5.0 / 6.0 * g * a);
+    let exact = -(bending + shear);
+    let tip = u_of(&s.bodies[0], 20 * 3 + 1);
+    let err = (tip - exact).abs() / exact.abs();
+    println!(
+        "Timoshenko tip {tip:.6e} m, exact {exact:.6e} m (shear share {:.1} %), error {:.2e}",
+        100.0 * shear / (bending + shear),
+        err
+    );
+    assert!(err < 0.01, "Timoshenko tip error {err}");
+    // Euler-Bernoulli misses the shear part: the test can tell them apart.
+    let eb = sim::<2>("timoshenko-thick-2d.toml", |c| {
+        c.bodies[0].beam.as_mut().unwrap().theory = mps_fem::beam::BeamTheory::EulerBernoulli
+    });
+    let tip_eb = u_of(&eb.bodies[0], 20 * 3 + 1);
+    assert!((tip_eb - exact).abs() / exact.abs() > 0.05);
+}
+
+/// Mode n of a uniform beam: cantilever (clamped-free) or clamped-clamped,
+/// shape phi(x) and slope phi'(x) with beta_n.
+fn mode_shape(clamped_clamped: bool, beta_l: f64, l: f64, x: f64) -> (f64, f64) {
+    let b = beta_l / l;
+    let (ch, c, sh, s) = (beta_l.cosh(), beta_l.cos(), beta_l.sinh(), beta_l.sin());
+    let sigma = if clamped_clamped {
+        (ch - c) / (sh - s)
+    } else {
+        (ch + c) / (sh + s)
+    };
+    let bx = b * x;
+    let phi = bx.cosh() - bx.cos() - sigma * (bx.sinh() - bx.sin());
+    let dphi = b * (bx.sinh() + bx.sin() - sigma * (bx.cosh() - bx.cos()));
+    (phi, dphi)
+}
+
+/// Period of a signal from its upward zero crossings (linear interpolation).
+fn period(t: &[f64], y: &[f64]) -> f64 {
+    let mut ups = Vec::new();
+    for k in 1..y.len() {
+        if y[k - 1] < 0.0 && y[k] >= 0.0 {
+            let f = y[k - 1] / (y[k - 1] - y[k]);
+            ups.push(t[k - 1] + f * (t[k] - t[k - 1]));
+        }
+    }
+    assert!(ups.len() >= 3, "too few zero crossings ({})", ups.len());
+    (ups[ups.len() - 1] - ups[0]) / (ups.len() - 1) as f64
+}
+
+/// Starts body 0 in mode n (analytic shape), runs `periods` periods free,
+/// and returns the measured frequency (Hz) at node `probe`.
+fn measured_frequency(case: &str, clamped_clamped: bool, beta_l: f64, probe: usize) -> (f64, f64) {
+    let l = 1.0f64;
+    let f_exact = beta_l * beta_l * (E * I / (RHO_A * l.powi(4))).sqrt() / (2.0 * PI);
+    let dt = 1.0 / f_exact / 200.0;
+    let mut s = sim::<2>(case, |c| {
+        c.simulation.dt = Some(dt);
+        c.simulation.end_time = 12.0 / f_exact;
+        c.bodies[0].loads.clear();
+        c.bodies[0].initial = mps_fem::case::Initial::Rest;
+    });
+    {
+        let b = &mut s.bodies[0];
+        let frame = mps_fem::body::FrameState::of(&b.rigid);
+        let loads = b.loads.clone();
+        let e = b.elastic.as_mut().unwrap();
+        let mut full = vec![0.0; e.n_dofs()];
+        for i in 0..=20 {
+            let x = i as f64 * l / 20.0;
+            let (phi, dphi) = mode_shape(clamped_clamped, beta_l, l, x);
+            full[3 * i + 1] = 1e-4 * phi;
+            full[3 * i + 2] = 1e-4 * dphi;
+        }
+        e.newmark.u = e.free.iter().map(|&d| full[d]).collect();
+        e.initialise(&frame, &loads).unwrap();
+    }
+    let (mut t, mut y) = (vec![0.0], vec![u_of(&s.bodies[0], 3 * probe + 1)]);
+    while !s.finished() {
+        s.advance().unwrap();
+        t.push(s.time);
+        y.push(u_of(&s.bodies[0], 3 * probe + 1));
+    }
+    (1.0 / period(&t, &y), f_exact)
+}
+
+#[test]
+fn first_three_frequencies_from_free_vibration() {
+    // Tolerance 1 % (issue 3) against (beta_n L)^2 sqrt(E I / (rho A L^4)).
+    // Probe nodes sit away from each mode's nodal points.
+    let cantilever = [(1.875104069, 20), (4.694091133, 20), (7.854757438, 20)];
+    let clamped = [(4.730040745, 10), (7.853204624, 6), (10.99560784, 10)];
+    for (case, cc, modes) in [
+        ("cantilever-vibration-2d.toml", false, cantilever),
+        ("clamped-vibration-2d.toml", true, clamped),
+    ] {
+        for (n, (bl, probe)) in modes.iter().enumerate() {
+            let (f, exact) = measured_frequency(case, cc, *bl, *probe);
+            let err = (f - exact).abs() / exact;
+            println!(
+                "{case} mode {}: {f:.3} Hz measured, {exact:.3} Hz exact, error {:.3} %",
+                n + 1,
+                100.0 * err
+            );
+            assert!(err < 0.01, "{case} mode {}: error {err}", n + 1);
+        }
+    }
+}
+
+#[test]
+fn newmark_conserves_energy_over_100_periods() {
+    // Tolerance 0.1 % drift (issue 3); the average-acceleration rule conserves
+    // the energy of an undamped linear system exactly, so this catches any
+    // inconsistency in the update, not round-off.
+    let t1 = 2.0 * PI / (1.875104069f64.powi(2) * (E * I / RHO_A).sqrt());
+    let mut s = sim::<2>("cantilever-vibration-2d.toml", |c| {
+        c.simulation.dt = Some(t1 / 100.0);
+        c.simulation.end_time = 100.0 * t1;
+    });
+    let energy = |s: &Simulation<2>| {
+        let (k, u) = s.bodies[0].elastic.as_ref().unwrap().newmark.energy();
+        k + u
+    };
+    // The pluck is released in the first step; measure from its end.
+    s.advance().unwrap();
+    let e0 = energy(&s);
+    // The pluck's strain energy, 1/2 P^2 L^3 / (3 E I), is what vibrates.
+    let e_pluck = 0.5 * 1000.0f64.powi(2) / (3.0 * E * I);
+    assert!(
+        (e0 - e_pluck).abs() < 0.01 * e_pluck,
+        "energy {e0} J, pluck {e_pluck} J"
+    );
+    let mut worst: f64 = 0.0;
+    while !s.finished() {
+        s.advance().unwrap();
+        worst = worst.max((energy(&s) - e0).abs() / e0);
+    }
+    println!("energy drift over 100 periods: {:.3e}", worst);
+    assert!(worst < 1e-3, "energy drift {worst}");
+}
+
+#[test]
+fn rayleigh_damping_gives_the_predicted_decay_ratio() {
+    // Tolerance 2 % (issue 3) on zeta = alpha / (2 omega) + beta omega / 2.
+    let omega = 1.875104069f64.powi(2) * (E * I / RHO_A).sqrt();
+    for (alpha, beta) in [
+        (2.0 * 0.02 * omega, 0.0),
+        (0.0, 2.0 * 0.02 / omega),
+        (0.02 * omega, 0.02 / omega),
+    ] {
+        let zeta = alpha / (2.0 * omega) + beta * omega / 2.0;
+        let mut s = sim::<2>("damped-vibration-2d.toml", |c| {
+            c.bodies[0].rayleigh_alpha = alpha;
+            c.bodies[0].rayleigh_beta = beta;
+            c.bodies[0].loads.clear();
+            c.bodies[0].initial = mps_fem::case::Initial::Rest;
+            c.simulation.dt = Some(2.0 * PI / omega / 200.0);
+        });
+        {
+            let b = &mut s.bodies[0];
+            let frame = mps_fem::body::FrameState::of(&b.rigid);
+            let loads = b.loads.clone();
+            let e = b.elastic.as_mut().unwrap();
+            let mut full = vec![0.0; e.n_dofs()];
+            for i in 0..=20 {
+                let (phi, dphi) = mode_shape(false, 1.875104069, 1.0, i as f64 / 20.0);
+                full[3 * i + 1] = 1e-4 * phi;
+                full[3 * i + 2] = 1e-4 * dphi;
+            }
+            e.newmark.u = e.free.iter().map(|&d| full[d]).collect();
+            e.initialise(&frame, &loads).unwrap();
+        }
+        // Successive positive peaks of the tip.
+        let mut y = vec![u_of(&s.bodies[0], 61)];
+        while !s.finished() {
+            s.advance().unwrap();
+            y.push(u_of(&s.bodies[0], 61));
+        }
+        let peaks: Vec<f64> = (1..y.len() - 1)
+            .filter(|&k| y[k] > y[k - 1] && y[k] >= y[k + 1] && y[k] > 0.0)
+            .map(|k| y[k])
+            .collect();
+        let cycles = (peaks.len() - 1) as f64;
+        let delta = (peaks[0] / peaks[peaks.len() - 1]).ln() / cycles;
+        let measured = delta / (4.0 * PI * PI + delta * delta).sqrt();
+        let err = (measured - zeta).abs() / zeta;
+        println!(
+            "Rayleigh alpha {alpha:.4} beta {beta:.3e}: zeta {measured:.5} measured over {cycles} cycles, {zeta:.5} predicted, error {:.2} %",
+            100.0 * err
+        );
+        assert!(err < 0.02, "decay ratio error {err}");
+    }
+}
+
+#[test]
+fn hexahedral_cantilever_approaches_beam_theory() {
+    // The issue asks for the errors at three meshes, converging; full
+    // integration hexahedra lock in bending, so the coarse ones are stiff.
+    // Tolerance of the finest (40 x 4 x 4): 5 %, the shear-corrected
+    // Timoshenko value being the reference (L/h = 10).
+    let (l, h, p) = (1.0f64, 0.1f64, 1000.0);
+    let (a, i) = (h * h, h.powi(4) / 12.0);
+    let g = E / 2.6;
+    let exact = p * l.powi(3) / (3.0 * E * i) + p * l / (5.0 / 6.0 * g * a);
+    let mut errors = Vec::new();
+    for cells in [[10, 1, 1], [20, 2, 2], [40, 4, 4]] {
+        let s = sim::<3>("hex-cantilever-3d.toml", |c| {
+            c.bodies[0].solid.as_mut().unwrap().cells = cells.to_vec();
+        });
+        let b = &s.bodies[0];
+        let (_, tip) = b.output_nodes[0].clone();
+        let u = b.elastic.as_ref().unwrap().displacement();
+        // Mean z displacement of the loaded face.
+        let m = &b.elastic.as_ref().unwrap().model;
+        let face: Vec<usize> = (0..m.n_nodes())
+            .filter(|&k| (m.node_position(k).x - l).abs() < 1e-9)
+            .collect();
+        let uz = face.iter().map(|&k| u[3 * k + 2]).sum::<f64>() / face.len() as f64;
+        let err = (-uz - exact) / exact;
+        println!(
+            "hex cantilever {cells:?}: tip {:.5e} m (node {tip}: {:.5e}), beam theory {exact:.5e} m, error {:+.2} %",
+            -uz,
+            -u[3 * tip + 2],
+            100.0 * err
+        );
+        errors.push(err.abs());
+    }
+    assert!(
+        errors[0] > errors[1] && errors[1] > errors[2],
+        "not converging: {errors:?}"
+    );
+    assert!(errors[2] < 0.05, "40 x 4 x 4 error {}", errors[2]);
+}
+
+fn bodies_csv(dir: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    // The body column is a name: drop it.
+    let text = std::fs::read_to_string(dir.join("bodies.csv")).unwrap();
+    let tmp = dir.join("bodies-numeric.csv");
+    let cleaned: String = text
+        .lines()
+        .map(|l| {
+            let mut f: Vec<&str> = l.split(',').collect();
+            f.remove(1);
+            f.join(",") + "\n"
+        })
+        .collect();
+    std::fs::write(&tmp, cleaned).unwrap();
+    read_csv(&tmp)
+}
+
+#[test]
+fn rigid_free_fall_is_exact_through_the_run_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    assert_eq!(
+        run_case(&case_path("free-fall-3d.toml"), dir.path(), |_| {}),
+        Outcome::Finished
+    );
+    let (h, rows) = bodies_csv(dir.path());
+    let iz = h.iter().position(|c| c == "z").unwrap();
+    let ivz = h.iter().position(|c| c == "vz").unwrap();
+    assert!(rows.len() > 900);
+    for r in &rows {
+        let t = r[0];
+        let exact = 10.0 - 0.5 * 9.81 * t * t;
+        assert!(
+            (r[iz] - exact).abs() < 1e-9 * 10.0,
+            "z({t}) = {} vs {exact}",
+            r[iz]
+        );
+        assert!((r[ivz] + 9.81 * t).abs() < 1e-9 * 10.0);
+    }
+}
+
+#[test]
+fn mooring_spring_period_through_the_run_folder() {
+    // Tolerance 0.5 % (issue 3) on 2 pi sqrt(m / k).
+    let dir = tempfile::tempdir().unwrap();
+    assert_eq!(
+        run_case(&case_path("mooring-spring-2d.toml"), dir.path(), |_| {}),
+        Outcome::Finished
+    );
+    let (h, rows) = bodies_csv(dir.path());
+    let iy = h.iter().position(|c| c == "y").unwrap();
+    let ix = h.iter().position(|c| c == "x").unwrap();
+    let t: Vec<f64> = rows.iter().map(|r| r[0]).collect();
+    let y: Vec<f64> = rows.iter().map(|r| r[iy] - 0.25475).collect();
+    let measured = period(&t, &y);
+    let exact = 2.0 * PI * (10.0f64 / 400.0).sqrt();
+    let err = (measured - exact).abs() / exact;
+    println!(
+        "mooring period {measured:.5} s, exact {exact:.5} s, error {:.3} %",
+        100.0 * err
+    );
+    assert!(err < 0.005, "period error {err}");
+    // x is fixed.
+    assert!(rows.iter().all(|r| r[ix] == 0.0));
+}
+
+#[test]
+fn spinning_body_conserves_momentum_and_flips_about_its_intermediate_axis() {
+    let mut s = sim::<3>("spinning-body-3d.toml", |_| {});
+    let l0 = s.bodies[0].rigid.angular_momentum();
+    let e0 = s.bodies[0].rigid.kinetic_energy();
+    let mut flipped = false;
+    let mut worst_l: f64 = 0.0;
+    let mut worst_e: f64 = 0.0;
+    while !s.finished() {
+        s.advance().unwrap();
+        let r = &s.bodies[0].rigid;
+        worst_l = worst_l.max((r.angular_momentum() - l0).norm() / l0.norm());
+        worst_e = worst_e.max((r.kinetic_energy() - e0).abs() / e0);
+        // The body-axis angular velocity along y changes sign: a flip.
+        let wb = r.orientation.inverse() * r.omega;
+        flipped |= wb.y < -0.5;
+    }
+    println!("spinning body: |dL|/|L| {worst_l:.2e}, dE/E {worst_e:.2e}, flipped {flipped}");
+    assert!(worst_l < 1e-6, "angular momentum drift {worst_l}");
+    assert!(worst_e < 1e-6, "energy drift {worst_e}");
+    assert!(flipped, "no intermediate-axis flip in 60 s");
+    // About the largest axis the same perturbation stays put.
+    let mut s = sim::<3>("spinning-body-3d.toml", |c| {
+        c.bodies[0].angular_velocity = Some(vec![1e-3, 1e-3, 1.0]);
+    });
+    while !s.finished() {
+        s.advance().unwrap();
+        let r = &s.bodies[0].rigid;
+        let wb = r.orientation.inverse() * r.omega;
+        assert!(wb.z > 0.99, "the stable axis wandered: {wb:?}");
+    }
+}
+
+#[test]
+fn a_moving_frame_leaves_an_unloaded_body_unbent() {
+    // Constant translation and rotation: the frame's only inertial load is
+    // centrifugal, which stretches the beam axially (exact nodal values for
+    // linear bar elements) and never bends it.
+    let mut s = sim::<2>("moving-frame-2d.toml", |_| {});
+    let (rho, w, l) = (7850.0, 3.0f64, 1.0f64);
+    let stretch = |x: f64| rho * w * w / (6.0 * E) * (l * l * x / 4.0 - x.powi(3));
+    let check = |s: &Simulation<2>| {
+        let b = &s.bodies[0];
+        let u = b.elastic.as_ref().unwrap().displacement();
+        let mut worst_axial: f64 = 0.0;
+        for i in 0..=20 {
+            let x = -0.5 + i as f64 / 20.0;
+            let (d, r) = b.node_motion(i, &u);
+            assert!(
+                d[1].abs() < 1e-15 && r[2].abs() < 1e-14,
+                "bending at node {i}: {d:?} {r:?}"
+            );
+            worst_axial = worst_axial.max((d[0] - stretch(x)).abs());
+        }
+        worst_axial / stretch(0.25)
+    };
+    let e0 = check(&s);
+    let mut worst = e0;
+    while !s.finished() {
+        s.advance().unwrap();
+        worst = worst.max(check(&s));
+    }
+    println!(
+        "moving frame: axial stretch error {:.2e} of the quarter-point value",
+        worst
+    );
+    assert!(worst < 1e-3, "axial error {worst}");
+    // The nodes ride the frame: the middle node follows the cg exactly.
+    let b = &s.bodies[0];
+    let mid = b.node_global(10, &b.elastic.as_ref().unwrap().displacement());
+    let t = s.time;
+    assert!(
+        (mid.x - 2.0 * t - 0.5).abs() < 1e-9 && mid.y.abs() < 1e-9,
+        "{mid:?} at t = {t}"
+    );
+}
+
+/// Rows of nodes.csv for one node label: (t, components...).
+fn node_series(dir: &Path, label: &str) -> Vec<Vec<f64>> {
+    let text = std::fs::read_to_string(dir.join("nodes.csv")).unwrap();
+    let mut lines = text.lines();
+    assert!(lines.next().unwrap().starts_with("t,body,node,"));
+    lines
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .filter(|f| f[2] == label)
+        .map(|f| {
+            std::iter::once(f[0])
+                .chain(f[3..].iter().copied())
+                .map(|x| x.parse().unwrap())
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn a_plucked_cantilever_through_the_run_folder_and_post() {
+    // The case as users run it: nodes.csv carries the tip motion, whose
+    // period is the first mode's (tolerance 1 %, issue 3); post vtk writes
+    // the beam as line cells.
+    let dir = tempfile::tempdir().unwrap();
+    assert_eq!(
+        run_case(
+            &case_path("cantilever-vibration-2d.toml"),
+            dir.path(),
+            |_| {}
+        ),
+        Outcome::Finished
+    );
+    let rows = node_series(dir.path(), "tip");
+    assert!(rows.len() > 1000, "{} rows", rows.len());
+    let t: Vec<f64> = rows.iter().map(|r| r[0]).collect();
+    let uy: Vec<f64> = rows.iter().map(|r| r[2]).collect();
+    // Released from the static tip deflection.
+    let exact_tip = -1000.0 / (3.0 * E * I);
+    assert!((uy[0] - exact_tip).abs() < 1e-6 * exact_tip.abs());
+    let f = 1.0 / period(&t, &uy);
+    let f1 = 1.875104069f64.powi(2) * (E * I / RHO_A).sqrt() / (2.0 * PI);
+    println!("plucked cantilever: {f:.3} Hz from nodes.csv, {f1:.3} Hz exact");
+    assert!((f - f1).abs() / f1 < 0.01);
+    let rep = mps_fem::vtk::export(dir.path(), 10, mps_fem::vtk::Selection::All, true).unwrap();
+    assert!(rep.skipped.is_empty());
+    assert_eq!(rep.pvds, vec![dir.path().join("structure.pvd")]);
+    let vtu = std::fs::read_to_string(dir.path().join("vtk/structure_000000.vtu")).unwrap();
+    assert!(
+        vtu.contains("NumberOfPoints=\"21\" NumberOfCells=\"20\""),
+        "{}",
+        &vtu[..400]
+    );
+    assert!(vtu.contains("Name=\"displacement\""));
+}
+
+#[test]
+fn post_writes_hexahedra_with_von_mises_stress() {
+    let dir = tempfile::tempdir().unwrap();
+    assert_eq!(
+        run_case(&case_path("hex-cantilever-3d.toml"), dir.path(), |c| {
+            c.bodies[0].solid.as_mut().unwrap().cells = vec![10, 2, 2];
+        }),
+        Outcome::Finished
+    );
+    mps_fem::vtk::export(dir.path(), 1, mps_fem::vtk::Selection::All, true).unwrap();
+    let vtu = std::fs::read_to_string(dir.path().join("vtk/structure_000000.vtu")).unwrap();
+    assert!(vtu.contains("NumberOfPoints=\"99\" NumberOfCells=\"40\""));
+    // Cell types: 40 hexahedra (VTK type 12).
+    let types = vtu.split("Name=\"types\"").nth(1).unwrap();
+    let values = types.split('>').nth(1).unwrap().split('<').next().unwrap();
+    assert!(values.split_whitespace().all(|v| v == "12"));
+    // The clamped root carries the largest bending stress: sigma = M c / I
+    // = P L (h/2) / I = 6e6 Pa at the surface; the nodal von Mises there is
+    // of that order (extrapolated to the nodes and averaged; the coarse
+    // mesh is stiff, so below it).
+    let vm = vtu.split("Name=\"von_mises\"").nth(1).unwrap();
+    let vm: Vec<f64> = vm
+        .split('>')
+        .nth(1)
+        .unwrap()
+        .split('<')
+        .next()
+        .unwrap()
+        .split_whitespace()
+        .map(|v| v.parse().unwrap())
+        .collect();
+    let max = vm.iter().cloned().fold(0.0, f64::max);
+    println!("hex cantilever 10x2x2: max nodal von Mises {max:.3e} Pa (beam theory 6e6 at the root surface)");
+    assert!(max > 2e6 && max < 1.2e7, "{max}");
+}
