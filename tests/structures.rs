@@ -525,3 +525,71 @@ fn post_writes_hexahedra_with_von_mises_stress() {
     println!("hex cantilever 10x2x2: max nodal von Mises {max:.3e} Pa (beam theory 6e6 at the root surface)");
     assert!(max > 2e6 && max < 1.2e7, "{max}");
 }
+
+#[test]
+fn mean_axis_removes_exactly_the_rigid_part() {
+    // A free beam (no gravity) pushed at one end: the frame accelerates
+    // and turns under the load (Eqs. 19-20), the elastic field carries the
+    // rest. With `mean-axis` the elastic field has no mass-weighted mean
+    // translation or rotation, and it differs from the `pinned-ends` field
+    // (same supports in 2D, ends held) by a rigid motion only.
+    let edit = |c: &mut Case, constraints: &str| {
+        let b = &mut c.bodies[0];
+        b.motion = mps_fem::case::Motion::Free;
+        b.initial = mps_fem::case::Initial::Rest;
+        b.constraints = toml::Value::String(constraints.into()).try_into().unwrap();
+        b.loads[0].until = None;
+        b.loads[0].force = Some(vec![0.0, 1000.0]);
+        c.simulation.end_time = 0.02;
+        c.simulation.dt = Some(1e-4);
+    };
+    let mut ma = sim::<2>("cantilever-tip-2d.toml", |c| edit(c, "mean-axis"));
+    let mut pe = sim::<2>("cantilever-tip-2d.toml", |c| edit(c, "pinned-ends"));
+    while !ma.finished() {
+        ma.advance().unwrap();
+        pe.advance().unwrap();
+    }
+    let (bm, bp) = (&ma.bodies[0], &pe.bodies[0]);
+    // The rigid motion does not depend on the elastic constraints.
+    assert!((bm.rigid.position - bp.rigid.position).norm() < 1e-12);
+    assert!(bm.rigid.omega.z > 0.1, "the end load turns the body");
+    let e = bm.elastic.as_ref().unwrap();
+    let u = e.displacement();
+    let phi = mps_fem::body::rigid_modes(&e.model, &e.r0);
+    let mut mu = vec![0.0; u.len()];
+    e.m_full.mul_vec(&u, &mut mu);
+    let scale = u.iter().map(|x| x.abs()).fold(0.0, f64::max);
+    assert!(scale > 1e-7, "no deformation: {scale}");
+    for k in 0..3 {
+        let c: f64 = (0..u.len()).map(|i| phi[(i, k)] * mu[i]).sum();
+        let mass = bm.rigid.mass;
+        assert!(c.abs() < 1e-9 * mass * scale, "rigid mode {k} content {c}");
+    }
+    // Pinned-ends field minus its rigid part equals the mean-axis field in
+    // bending (uy, rz): both hold uy at the ends. Axially they differ by
+    // design: pinned-ends also holds ux at the far end against the
+    // centrifugal stretch of the turning body.
+    let ep = bp.elastic.as_ref().unwrap();
+    let up = ep.displacement();
+    let m = nalgebra::DMatrix::from_fn(3, 3, |a, b| {
+        let col: Vec<f64> = (0..up.len()).map(|i| phi[(i, b)]).collect();
+        let mut mc = vec![0.0; up.len()];
+        e.m_full.mul_vec(&col, &mut mc);
+        (0..up.len()).map(|i| phi[(i, a)] * mc[i]).sum::<f64>()
+    });
+    let mut mup = vec![0.0; up.len()];
+    e.m_full.mul_vec(&up, &mut mup);
+    let rhs = nalgebra::DVector::from_fn(3, |a, _| {
+        (0..up.len()).map(|i| phi[(i, a)] * mup[i]).sum::<f64>()
+    });
+    let c = m.lu().solve(&rhs).unwrap();
+    let worst = (0..up.len())
+        .filter(|i| i % 3 != 0)
+        .map(|i| (up[i] - (0..3).map(|k| phi[(i, k)] * c[k]).sum::<f64>() - u[i]).abs())
+        .fold(0.0, f64::max);
+    println!(
+        "mean axis vs pinned ends minus rigid part: {:.2e} of {scale:.2e}",
+        worst
+    );
+    assert!(worst < 1e-6 * scale, "{worst}");
+}

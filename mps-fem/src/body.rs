@@ -128,7 +128,8 @@ pub enum Constraints {
     /// Cantilever: every DOF of the first node (beams) or of the nodes on
     /// the min-x face (solids) fixed.
     ClampedFirst,
-    /// The paper's choice: translations fixed at both ends.
+    /// The paper's choice: translations fixed at both ends (and, for a 3D
+    /// beam, the twist at the first end).
     #[default]
     PinnedEnds,
     /// Every DOF fixed at both ends.
@@ -294,6 +295,10 @@ fn constrained_dofs(model: &ElasticModel, c: Constraints) -> Vec<usize> {
         Constraints::PinnedEnds => {
             trans(&first, &mut out);
             trans(&last, &mut out);
+            // A 3D beam would still twist freely about its axis.
+            if let (ElasticModel::Beam(_), 3) = (model, dim) {
+                out.extend(model.rot_dof(first[0], 0));
+            }
         }
         Constraints::ClampedEnds => {
             all(&first, &mut out);
@@ -427,6 +432,34 @@ impl Elastic {
             dt,
         )
         .map_err(|e| err(format!("the structural matrices cannot be factorised: {e}")))?;
+        let mut newmark = newmark;
+        if matches!(model, ElasticModel::Solid(_)) {
+            // A band ordering along the longest axis: slender solids fill
+            // less than with AMD (40 x 4 x 10 box: see README).
+            let pos: Vec<Vector3<f64>> = free
+                .iter()
+                .map(|&d| model.node_position(d / model.dofs_per_node()))
+                .collect();
+            let ext = pos
+                .iter()
+                .fold([f64::INFINITY, f64::NEG_INFINITY].repeat(3), |mut e, p| {
+                    for a in 0..3 {
+                        e[2 * a] = e[2 * a].min(p[a]);
+                        e[2 * a + 1] = e[2 * a + 1].max(p[a]);
+                    }
+                    e
+                });
+            let long = (0..3)
+                .max_by(|&a, &b| {
+                    (ext[2 * a + 1] - ext[2 * a]).total_cmp(&(ext[2 * b + 1] - ext[2 * b]))
+                })
+                .unwrap_or(0);
+            let mut order: Vec<usize> = (0..free.len()).collect();
+            order.sort_by(|&i, &j| pos[i][long].total_cmp(&pos[j][long]).then(i.cmp(&j)));
+            newmark
+                .set_order(order)
+                .map_err(|e| err(format!("the structural matrices cannot be factorised: {e}")))?;
+        }
         let mean_axis = (constraints == Constraints::MeanAxis).then(|| {
             // u_rigid = Phi (Phi' M Phi)^-1 Phi' M u
             let mphi = DMatrix::from_fn(n, nm, |i, j| {

@@ -50,7 +50,7 @@ enum Command {
         #[arg(long)]
         all_nodes: bool,
     },
-    /// Benchmark the fluid step on 2D and 3D scenes of 1e4 and 1e5 particles.
+    /// Benchmark the fluid step on 2D and 3D scenes of 1e4 and 1e5 particles, then the structural step.
     Bench {
         /// Also 1e6 particles (minutes, several GiB).
         #[arg(long)]
@@ -64,6 +64,9 @@ enum Command {
         /// Only these dimensions (2, 3 or both).
         #[arg(long, value_delimiter = ',', default_values_t = vec![2, 3])]
         dims: Vec<usize>,
+        /// Only the structural steps (hexahedral box, ship beam).
+        #[arg(long)]
+        structures: bool,
         /// Internal: run one scene DIM,PARTICLES and print its figures as JSON.
         #[arg(long, value_delimiter = ',', num_args = 1, hide = true)]
         scene: Option<Vec<usize>>,
@@ -250,6 +253,7 @@ fn main() -> ExitCode {
             threads,
             steps,
             dims,
+            structures,
             scene,
         } => {
             let threads = set_threads(threads);
@@ -267,7 +271,10 @@ fn main() -> ExitCode {
                     return ExitCode::from(2);
                 }
                 None => {
-                    mps_fem::bench::run(large, steps, &dims, threads);
+                    if !structures {
+                        mps_fem::bench::run(large, steps, &dims, threads);
+                    }
+                    mps_fem::bench::bench_structures(steps.max(20));
                 }
             }
             ExitCode::SUCCESS

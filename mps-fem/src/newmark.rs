@@ -131,6 +131,8 @@ pub struct Newmark {
     tmp: Vec<f64>,
     /// BiCGSTAB iterations of the last step (0 with Cholesky).
     pub last_iterations: usize,
+    /// Elimination order tried besides AMD (the one that fills less wins).
+    pub order: Option<Vec<usize>>,
 }
 
 impl Newmark {
@@ -161,6 +163,7 @@ impl Newmark {
             rhs: vec![0.0; n],
             tmp: vec![0.0; n],
             last_iterations: 0,
+            order: None,
         };
         s.set_dt(dt)?;
         Ok(s)
@@ -170,13 +173,38 @@ impl Newmark {
         self.k.n
     }
 
+    /// Offers an elimination order (e.g. a band along the structure's
+    /// length) and refactorises; kept only if it fills less than AMD.
+    pub fn set_order(&mut self, order: Vec<usize>) -> Result<(), NewmarkError> {
+        self.order = Some(order);
+        self.set_dt(self.dt)
+    }
+
+    /// Entries of the factor (0 with BiCGSTAB).
+    pub fn factor_len(&self) -> usize {
+        self.factor.as_ref().map_or(0, |f| f.factor_len())
+    }
+
     /// Changes the step; refactorises the effective stiffness.
     pub fn set_dt(&mut self, dt: f64) -> Result<(), NewmarkError> {
         let [a0, a1, ..] = coefficients(self.params, dt);
         let km = Csr::linear_combination(1.0, &self.k, a0, &self.m);
         self.keff = Csr::linear_combination(1.0, &km, a1, &self.c);
         self.factor = match self.solver {
-            LinearSolver::Cholesky => Some(Cholesky::factor(&self.keff)?),
+            LinearSolver::Cholesky => {
+                let amd = Cholesky::factor(&self.keff)?;
+                match &self.order {
+                    Some(o) => {
+                        let band = Cholesky::factor_ordered(&self.keff, Some(o))?;
+                        Some(if band.factor_len() < amd.factor_len() {
+                            band
+                        } else {
+                            amd
+                        })
+                    }
+                    None => Some(amd),
+                }
+            }
             LinearSolver::Bicgstab => None,
         };
         self.dt = dt;

@@ -459,6 +459,13 @@ impl Cholesky {
     /// Factorises a symmetric positive definite matrix (full storage; the
     /// lower triangle is read after checking symmetry to 1e-12 relative).
     pub fn factor(a: &Csr) -> Result<Cholesky, FactorError> {
+        Cholesky::factor_ordered(a, None)
+    }
+
+    /// As [`Cholesky::factor`], with a fill-reducing ordering of one's own
+    /// (`order[k]` is the row eliminated k-th) instead of AMD: a band
+    /// ordering along a slender structure's length fills less.
+    pub fn factor_ordered(a: &Csr, order: Option<&[usize]>) -> Result<Cholesky, FactorError> {
         check_input(a)?;
         let n = a.n;
         if n == 0 {
@@ -472,13 +479,33 @@ impl Cholesky {
         }
         // CSR of a symmetric matrix is the CSC of its transpose, i.e. itself.
         let pattern = SymbolicSparseColMatRef::new_checked(n, n, &a.row_ptr, None, &a.col);
-        let symbolic = factorize_symbolic_cholesky(
-            pattern,
-            Side::Lower,
-            SymmetricOrdering::Amd,
-            Default::default(),
-        )
-        .map_err(|_| FactorError::Invalid("faer: out of memory or index overflow".into()))?;
+        let (fwd, inv);
+        let ordering = match order {
+            Some(o) => {
+                let mut seen = vec![false; n];
+                if o.len() != n
+                    || o.iter()
+                        .any(|&k| k >= n || std::mem::replace(&mut seen[k], true))
+                {
+                    return Err(FactorError::Invalid(
+                        "the ordering is not a permutation".into(),
+                    ));
+                }
+                fwd = o.to_vec();
+                let mut iv = vec![0usize; n];
+                for (k, &r) in fwd.iter().enumerate() {
+                    iv[r] = k;
+                }
+                inv = iv;
+                SymmetricOrdering::Custom(faer::perm::PermRef::new_checked(&fwd, &inv, n))
+            }
+            None => SymmetricOrdering::Amd,
+        };
+        let symbolic =
+            factorize_symbolic_cholesky(pattern, Side::Lower, ordering, Default::default())
+                .map_err(|_| {
+                    FactorError::Invalid("faer: out of memory or index overflow".into())
+                })?;
         let analysis = Analysis {
             symbolic,
             row_ptr: a.row_ptr.clone(),
@@ -513,6 +540,11 @@ impl Cholesky {
         }
         self.l_values = numeric(analysis, a)?;
         Ok(())
+    }
+
+    /// Stored entries of the factor L.
+    pub fn factor_len(&self) -> usize {
+        self.l_values.len()
     }
 
     /// Dimension of the factored matrix.
