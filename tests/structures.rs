@@ -593,3 +593,56 @@ fn mean_axis_removes_exactly_the_rigid_part() {
     );
     assert!(worst < 1e-6 * scale, "{worst}");
 }
+
+#[test]
+fn distributed_load_and_gravity_match_beam_theory() {
+    // Uniform load q on a cantilever: tip q L^4 / (8 E I), exact at the
+    // nodes with consistent nodal loads (tolerance 0.5 %, as the tip load).
+    let q = 500.0;
+    let s = sim::<2>("cantilever-tip-2d.toml", |c| {
+        let l = &mut c.bodies[0].loads[0];
+        l.node = None;
+        l.force = None;
+        l.distributed = Some(vec![0.0, -q]);
+    });
+    let exact = -q / (8.0 * E * I);
+    let tip = u_of(&s.bodies[0], 61);
+    println!("distributed load: tip {tip:.6e} m, exact {exact:.6e} m");
+    assert!((tip - exact).abs() < 0.005 * exact.abs());
+    // Its own weight: q = rho A g.
+    let s = sim::<2>("cantilever-tip-2d.toml", |c| {
+        c.bodies[0].loads.clear();
+        c.bodies[0].gravity = true;
+    });
+    let exact = -RHO_A * 9.81 / (8.0 * E * I);
+    let tip = u_of(&s.bodies[0], 61);
+    println!("own weight: tip {tip:.6e} m, exact {exact:.6e} m");
+    assert!((tip - exact).abs() < 0.005 * exact.abs());
+}
+
+#[test]
+fn bicgstab_cross_checks_the_factorised_solve() {
+    // The paper's solver each step against one factorisation: the same
+    // plucked-cantilever history (BiCGSTAB stops at 1e-12 relative).
+    let run = |solver: &str| {
+        let mut s = sim::<2>("cantilever-vibration-2d.toml", |c| {
+            c.bodies[0].solver = toml::Value::String(solver.into()).try_into().unwrap();
+            c.simulation.end_time = 0.012;
+        });
+        let mut y = Vec::new();
+        while !s.finished() {
+            s.advance().unwrap();
+            y.push(u_of(&s.bodies[0], 61));
+        }
+        y
+    };
+    let (a, b) = (run("cholesky"), run("bicgstab"));
+    let scale = a.iter().map(|x| x.abs()).fold(0.0, f64::max);
+    let worst = a
+        .iter()
+        .zip(&b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max);
+    println!("BiCGSTAB vs Cholesky: {worst:.2e} of {scale:.2e}");
+    assert!(worst < 1e-8 * scale, "{worst}");
+}
