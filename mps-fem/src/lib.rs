@@ -18,6 +18,9 @@
 //! Eq. 14 with Rayleigh damping (Eq. 15); [`rigid`] the rigid-body motion
 //! (Eqs. 16-20), [`mooring`] mooring springs, and [`body`] the
 //! rigid-flexible body (Eqs. 21-22).
+//!
+//! Pre-processing: [`particle_set`] reads and writes particle sets (VTU),
+//! [`sections`] derives beam section properties from them (Eqs. 25-27).
 
 pub mod beam;
 pub mod bench;
@@ -33,12 +36,14 @@ pub mod multigrid;
 pub mod neighbours;
 pub mod newmark;
 pub mod operators;
+pub mod particle_set;
 pub mod particles;
 pub mod pressure;
 pub mod reduce;
 pub mod rigid;
 pub mod run;
 pub mod scene;
+pub mod sections;
 pub mod sparse;
 pub mod state;
 pub mod surface;
