@@ -39,6 +39,7 @@ import base64
 import math
 import os
 import shutil
+import re
 import subprocess
 import sys
 import tempfile
@@ -518,25 +519,67 @@ def check_beam(rep, name, mesh, vtu, beam_props, dp, work, strict):
                  f"{DENSITY:g} x mesh volume {DENSITY * mesh.volume:.1f} kg")
 
 
+def check_ship_mass(rep, mesh, vtu, beam_props, work):
+    """The paper's ship (Table 3, Fig. 24): boundary particles at dp 0.025.
+
+    With the density 945 kg/m^3 the total mass is reported next to the
+    paper's 265.4 kg (the paper's particles are not ours: no tolerance).
+    With --draft 0.2 the density is solved so that mass = 1000 x the
+    particles' displacement; that must equal 1000 x the mesh's displacement
+    at 0.2 m (trimesh) within 1 % (issue 4)."""
+    out = os.path.join(work, "ship-beam-945.csv")
+    p, err = run([beam_props, vtu, "--nodes", "30", "--density", "945", "--kinds", "boundary", "-o", out],
+                 "beam-props --density 945")
+    rep.check(p is not None, "kvlcc2-like: beam-props --density 945 --kinds boundary ran", err)
+    if p is not None:
+        m = re.search(r"total mass ([0-9.]+) kg", p.stderr)
+        rep.info(f"kvlcc2-like: boundary particles (wall + dummy) at dp 0.025 x 945 kg/m^3: "
+                 f"total mass {m.group(1) if m else '?'} kg (the paper's ship: 265.4 kg)")
+    out = os.path.join(work, "ship-beam-draft.csv")
+    p, err = run([beam_props, vtu, "--nodes", "30", "--draft", "0.2", "--kinds", "boundary", "-o", out],
+                 "beam-props --draft 0.2")
+    rep.check(p is not None, "kvlcc2-like: beam-props --draft 0.2 ran", err)
+    if p is None:
+        return
+    m = re.search(r"total mass ([0-9.]+) kg", p.stderr)
+    rho = re.search(r"density ([0-9.]+) kg/m\^3", p.stderr)
+    disp = 1000.0 * trimesh_volume_below(mesh, 0.2)[0]
+    mass = float(m.group(1)) if m else float("nan")
+    rep.check(m is not None and abs(mass - disp) <= 0.01 * disp,
+              f"kvlcc2-like: --draft 0.2 gives total mass = 1000 x displacement within 1 %: "
+              f"{mass:.2f} kg vs {disp:.2f} kg ({100 * (mass / disp - 1):+.2f} %), "
+              f"density {rho.group(1) if rho else '?'} kg/m^3")
+
+
 def check_tools(rep, meshes, hulls_dir, mps_gen, beam_props, dp, dp_beam, work):
     """(a) at dp (the paper's 0.025): counts; (b) at dp_beam: section areas.
 
     (b) needs a finer lattice than 0.025: kvlcc2-like is D = 0.29 = 11.6 dp
     deep, so a 0.025 lattice holds 12 layers (0.30 m, +3.4 %) or 11 (-5 %)
     whatever beam-props does; at 0.01 it holds 29 (exact). The 0.025 areas
-    are reported beside."""
+    are reported beside.
+
+    dp_beam is the spacing for kvlcc2-like (B = 0.55 m, 55 cells across);
+    the other hulls get the same number of cells across their beam, so
+    every section is resolved alike (Wigley, B = 0.3 m: dp 0.0055; at 0.01
+    its sections near the ends, 15 cells wide and 26 deep, miss by up to
+    3.1 %)."""
     for name, mesh in meshes.items():
-        print(f"{name}: mps-gen --fill (dp {dp:g}) and beam-props (dp {dp_beam:g})", flush=True)
+        beam_b = float(mesh.bounds[1][1] - mesh.bounds[0][1])
+        dp_b = round(min(dp_beam, dp_beam * beam_b / 0.55), 6)
+        print(f"{name}: mps-gen --fill (dp {dp:g}) and beam-props (dp {dp_b:g})", flush=True)
         hull = os.path.join(hulls_dir, f"{name}.stl")
         vtu, origin = generate(rep, name, hull, mesh, mps_gen, dp, work)
         if vtu:
             check_count(rep, name, mesh, vtu, origin, dp)
             if dp_beam != dp:
                 check_beam(rep, name, mesh, vtu, beam_props, dp, work, strict=False)
-        if dp_beam != dp:
-            vtu, _ = generate(rep, name, hull, mesh, mps_gen, dp_beam, work)
+        if name == "kvlcc2-like" and vtu:
+            check_ship_mass(rep, mesh, vtu, beam_props, work)
+        if dp_b != dp:
+            vtu, _ = generate(rep, name, hull, mesh, mps_gen, dp_b, work)
         if vtu:
-            check_beam(rep, name, mesh, vtu, beam_props, dp_beam, work, strict=True)
+            check_beam(rep, name, mesh, vtu, beam_props, dp_b, work, strict=True)
 
 
 # ================================================================ self-test

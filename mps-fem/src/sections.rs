@@ -4,17 +4,18 @@
 //! rho_s A_m (Eq. 26) and second moment I_m = sum y_i^2 A_i about the
 //! slice's own neutral axis (Eq. 27).
 //!
-//! A particle stands for one lattice cell of volume dp^3, so a slice of
-//! length w holding k particles has A_m = k dp^3 / w: Eq. 25 with
-//! A_i = dp^2, averaged over the w / dp particle planes the slice holds.
+//! Particles sit on lattice planes normal to the axis; a slice holding k
+//! particles on n planes has A_m = k dp^2 / n: Eq. 25 with A_i = dp^2,
+//! averaged over the slice's planes (each plane goes whole to the node
+//! nearest to it, so slices of any width see whole planes).
 //! Eq. 27 gets each cell's own second moment dp^4 / 12 added, so a
 //! lattice-filled rectangle b x h gives b h^3 / 12 exactly (Eq. 27 alone
 //! gives b h^3 / 12 (1 - (dp/h)^2)).
 //!
 //! Nodes sit at equal spacing from one end of the body to the other; node
-//! i's slice is [x_i - w/2, x_i + w/2] clipped to the body (half a slice at
-//! each end), so the slices tile the body and the total mass,
-//! rho_s sum_m A_m w_m = rho_s k dp^3, is exact.
+//! i's slice is the planes nearest to it (half a slice at each end), so
+//! the slices tile the body and the total mass, rho_s sum_m A_m n_m dp =
+//! rho_s k dp^3, is exact.
 
 use crate::beam::BeamSection;
 use crate::particle_set::{kind, ParticleSet};
@@ -113,11 +114,23 @@ pub fn beam_sections(
             (length / dp).floor() as usize + 1
         ));
     }
-    // Each particle's slice: the nearest node.
+    // Particles sit on lattice planes normal to the axis (wall particles
+    // may be moved off them by body fitting; the others are not): each
+    // particle's plane, and each plane's slice, the nearest node.
+    let reference = pick
+        .iter()
+        .copied()
+        .find(|&i| set.kind[i] != kind::WALL)
+        .unwrap_or(pick[0]);
+    let x_ref = x(reference);
+    let plane = |i: usize| ((x(i) - x_ref) / dp).round() as i64;
     let mut members: Vec<Vec<usize>> = vec![Vec::new(); opts.nodes];
+    let mut planes: Vec<std::collections::BTreeSet<i64>> = vec![Default::default(); opts.nodes];
     for &i in &pick {
-        let k = (((x(i) - lo) / w).round() as usize).min(opts.nodes - 1);
+        let xp = x_ref + plane(i) as f64 * dp;
+        let k = (((xp - lo) / w).round().max(0.0) as usize).min(opts.nodes - 1);
         members[k].push(i);
+        planes[k].insert(plane(i));
     }
     let volume = pick.len() as f64 * dp * dp * dp;
     let keel = pick
@@ -176,13 +189,13 @@ pub fn beam_sections(
     let mut sections = Vec::with_capacity(opts.nodes);
     for (k, m) in members.iter().enumerate() {
         let xk = lo + k as f64 * w;
-        let width = (xk + 0.5 * w).min(hi) - (xk - 0.5 * w).max(lo);
         if m.is_empty() {
             return Err(format!(
                 "the slice around x = {xk:.4} m holds no particles: the body has a gap there; use fewer --nodes"
             ));
         }
-        let cell = dp * dp * dp / width; // A_i per particle, averaged over the slice
+        // Eq. 25 per particle plane, averaged over the slice's planes.
+        let cell = dp * dp / planes[k].len() as f64;
         let area = m.len() as f64 * cell;
         let zc = m.iter().map(|&i| set.pos[i][2]).sum::<f64>() / m.len() as f64;
         let yc = m.iter().map(|&i| set.pos[i][lat]).sum::<f64>() / m.len() as f64;
