@@ -33,6 +33,7 @@ pub mod multigrid;
 pub mod neighbours;
 pub mod newmark;
 pub mod operators;
+pub mod particle_set;
 pub mod particles;
 pub mod pressure;
 pub mod reduce;
