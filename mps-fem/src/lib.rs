@@ -42,6 +42,7 @@ pub mod run;
 pub mod scene;
 pub mod sparse;
 pub mod state;
+pub mod stl;
 pub mod surface;
 pub mod vector;
 pub mod vtk;
