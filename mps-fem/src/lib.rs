@@ -45,4 +45,5 @@ pub mod state;
 pub mod stl;
 pub mod surface;
 pub mod vector;
+pub mod voxel;
 pub mod vtk;
