@@ -327,7 +327,8 @@ pub struct Check {
     pub first_nonmanifold: Option<[f64; 3]>,
     /// Holes, the largest (most edges) first.
     pub holes: Vec<Hole>,
-    /// Open edges lying in each coordinate plane through 0.
+    /// Open edges lying in each coordinate plane through 0 whose triangle
+    /// leaves the plane (a cut at a symmetry plane).
     pub open_on_plane: [usize; 3],
     /// Triangles with a repeated vertex.
     pub collapsed: usize,
@@ -773,9 +774,14 @@ impl Mesh {
                     h.4 += 1;
                 }
             }
+            // On a cut through a symmetry plane the open edge's triangle
+            // leaves the plane (an edge of a face lying in the plane, such
+            // as a transom's edge at an open deck, does not count).
             let (p, q) = (self.vertices[a as usize], self.vertices[b as usize]);
+            let owner = self.triangles[edges[&key].tris[0] as usize];
+            let third = owner.iter().find(|&&v| v != a && v != b).map(|&v| self.vertices[v as usize]);
             for k in 0..3 {
-                if p[k].abs() <= tol && q[k].abs() <= tol {
+                if p[k].abs() <= tol && q[k].abs() <= tol && third.is_some_and(|r| r[k].abs() > tol) {
                     c.open_on_plane[k] += 1;
                 }
             }
@@ -1200,6 +1206,116 @@ impl Mesh {
         self.triangles.extend(added);
         Ok((loops.len(), worst))
     }
+}
+
+/// What [`prepare`] does to a mesh, in this order: scale; drop collapsed
+/// and duplicate triangles; mirror; orient consistently (`fix_normals`);
+/// cap holes; turn closed components outward (`fix_normals`); rotate
+/// (degrees about x, then y, then z, about the origin); translate.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Prepare {
+    pub scale: f64,
+    pub mirror: Option<usize>,
+    pub fix_normals: bool,
+    pub cap: bool,
+    pub rotate: [f64; 3],
+    pub translate: [f64; 3],
+}
+
+impl Default for Prepare {
+    fn default() -> Self {
+        Prepare {
+            scale: 1.0,
+            mirror: None,
+            fix_normals: false,
+            cap: false,
+            rotate: [0.0; 3],
+            translate: [0.0; 3],
+        }
+    }
+}
+
+/// A mesh ready for the generator, its check and what was done to it.
+#[derive(Clone, Debug)]
+pub struct Prepared {
+    pub mesh: Mesh,
+    pub check: Check,
+    pub warnings: Vec<String>,
+}
+
+/// Applies [`Prepare`] and checks the result: a defect that stops the
+/// generator (open, misoriented, non-manifold, inverted, empty) is an
+/// error naming the option that fixes it.
+pub fn prepare(mut mesh: Mesh, p: &Prepare) -> Result<Prepared, Defect> {
+    if !(p.scale.is_finite() && p.scale > 0.0) {
+        return Err(Defect {
+            what: format!("--scale {} is not a positive number", p.scale),
+            fix: "give a positive factor (0.001 for millimetres)".into(),
+        });
+    }
+    if p.rotate.iter().chain(&p.translate).any(|x| !x.is_finite()) {
+        return Err(Defect {
+            what: "--rotate or --translate is not finite".into(),
+            fix: "give finite numbers".into(),
+        });
+    }
+    if p.scale != 1.0 {
+        mesh.transform(p.scale, [0.0; 3], [0.0; 3]);
+    }
+    let mut warnings = mesh.clean();
+    if mesh.triangles.is_empty() {
+        return Err(Defect {
+            what: "no triangles are left after dropping degenerate and duplicate ones".into(),
+            fix: "check the file".into(),
+        });
+    }
+    if let Some(a) = p.mirror {
+        mesh.mirror(a)?;
+        warnings.extend(mesh.clean());
+    }
+    if p.fix_normals {
+        let n = mesh.orient()?;
+        if n > 0 {
+            warnings.push(format!("--fix-normals: {n} triangles flipped to agree with their neighbours"));
+        }
+    }
+    if p.cap {
+        let before = mesh.triangles.len();
+        let (holes, dev) = mesh.cap()?;
+        if holes > 0 {
+            warnings.push(format!(
+                "--cap: {holes} hole{} closed with {} triangles",
+                if holes == 1 { "" } else { "s" },
+                mesh.triangles.len() - before
+            ));
+        }
+        if dev > 1e-6 * mesh.diagonal() {
+            warnings.push(format!(
+                "--cap: a hole's outline is not planar (it leaves its best-fit plane by up to {dev:.6} m): its cap is a triangulated surface spanning the outline"
+            ));
+        }
+    }
+    if p.fix_normals {
+        let n = mesh.outward();
+        if n > 0 {
+            warnings.push(format!(
+                "--fix-normals: {n} component{} turned outward (negative volume)",
+                if n == 1 { "" } else { "s" }
+            ));
+        }
+    }
+    if p.rotate != [0.0; 3] || p.translate != [0.0; 3] {
+        mesh.transform(1.0, p.rotate, p.translate);
+    }
+    let check = mesh.check();
+    if let Some(d) = check.problem() {
+        return Err(d);
+    }
+    Ok(Prepared {
+        mesh,
+        check,
+        warnings,
+    })
 }
 
 /// The sorted vertex triple and whether the triangle's order is an even

@@ -24,8 +24,9 @@
 //!    query bounded by `layers dp` (deeper points are rejected by the BVH
 //!    early). The layer is `floor(d / dp)`: 0 is the wall, 1 to layers - 1
 //!    dummy, deeper the interior (kind 3, with `fill`). The normal is the
-//!    unit vector from the point to its nearest surface point (outward; the
-//!    face normal for a point on the surface); the sign parry's
+//!    outward normal of the face holding the nearest surface point, or,
+//!    when that point is on an edge or a vertex, the unit vector from the
+//!    particle to it; the sign parry's
 //!    pseudo-normals give is compared with the winding number and
 //!    disagreements are reported (they mean a self-intersecting mesh).
 //! 3. **Body fitting**: each wall particle is moved along its normal to the
@@ -45,7 +46,7 @@ use crate::scene::Scene;
 use crate::stl::Mesh;
 use parry3d_f64::math::Vector;
 use parry3d_f64::query::PointQueryWithLocation;
-use parry3d_f64::shape::{TriMesh, TriMeshFlags};
+use parry3d_f64::shape::{TriMesh, TriMeshFlags, TrianglePointLocation};
 use rayon::prelude::*;
 use std::collections::HashMap;
 use std::path::Path;
@@ -228,6 +229,10 @@ fn unit(v: [f64; 3]) -> Option<[f64; 3]> {
     (l > 0.0 && l.is_finite()).then(|| v.map(|x| x / l))
 }
 
+fn is_face(loc: &TrianglePointLocation) -> bool {
+    matches!(loc, TrianglePointLocation::OnFace(..) | TrianglePointLocation::OnSolid)
+}
+
 /// The parry mesh of the non-degenerate triangles, and their unit normals.
 fn parry_mesh(mesh: &Mesh) -> Result<(TriMesh, Vec<[f64; 3]>), String> {
     let mut idx = Vec::new();
@@ -337,8 +342,8 @@ pub fn generate(mesh: &Mesh, opts: &Options) -> Result<(ParticleSet, Report), St
                 let pv = Vector::new(p[0], p[1], p[2]);
                 out.queries += 1;
                 let hit = tm.project_local_point_and_get_location_with_max_dist(pv, false, band);
-                let (kind_, near, d, tri, parry_inside) = match hit {
-                    Some((proj, (tri, _))) => {
+                let (kind_, near, d, tri, on_face, parry_inside) = match hit {
+                    Some((proj, (tri, loc))) => {
                         let q = [proj.point.x, proj.point.y, proj.point.z];
                         let d = dist(p, q);
                         let l = layer_of(d);
@@ -349,16 +354,16 @@ pub fn generate(mesh: &Mesh, opts: &Options) -> Result<(ParticleSet, Report), St
                         } else {
                             kind::INTERIOR
                         };
-                        (k, q, d, tri, proj.is_inside)
+                        (k, q, d, tri, is_face(&loc), proj.is_inside)
                     }
                     None => {
                         if !opts.fill {
                             continue;
                         }
                         out.queries += 1;
-                        let (proj, (tri, _)) = tm.project_local_point_and_get_location(pv, false);
+                        let (proj, (tri, loc)) = tm.project_local_point_and_get_location(pv, false);
                         let q = [proj.point.x, proj.point.y, proj.point.z];
-                        (kind::INTERIOR, q, dist(p, q), tri, true)
+                        (kind::INTERIOR, q, dist(p, q), tri, is_face(&loc), true)
                     }
                 };
                 if kind_ == kind::INTERIOR && !opts.fill {
@@ -367,11 +372,19 @@ pub fn generate(mesh: &Mesh, opts: &Options) -> Result<(ParticleSet, Report), St
                 if !parry_inside && d > 1e-9 * dp {
                     out.disagree += 1;
                 }
-                let normal = if d > 1e-9 * dp {
-                    unit(sub(near, p)).unwrap_or([0.0; 3])
+                // The face's normal where the nearest point is inside a
+                // face; towards the edge or vertex otherwise.
+                let face = face_normals.get(tri as usize).copied().unwrap_or([0.0; 3]);
+                let normal = if on_face || d <= 1e-9 * dp {
+                    face
                 } else {
-                    face_normals.get(tri as usize).copied().unwrap_or([0.0; 3])
-                };
+                    match unit(sub(near, p)) {
+                        // On an edge between coplanar faces: the face's.
+                        Some(u) if u[0] * face[0] + u[1] * face[1] + u[2] * face[2] < 1.0 - 1e-12 => u,
+                        _ => face,
+                    }
+                }
+                .map(|x| x + 0.0);
                 out.parts.push(Candidate {
                     pos: p,
                     kind: kind_,
@@ -506,6 +519,13 @@ fn snap(parts: &mut [Candidate], opts: &Options, rep: &mut Report) {
 /// wall and dummy particles with the unit normal towards the tank's inner
 /// box (into the fluid). 2D cases have z = 0.
 pub fn scene_set(case: &Case, path: &Path, body: u32) -> Result<ParticleSet, CaseError> {
+    if case.tank.is_none() || case.dp() <= 0.0 {
+        return Err(CaseError {
+            file: path.to_owned(),
+            field: "tank".into(),
+            message: "the case has no tank and fluid (a structure-only case): there are no tank particles to make".into(),
+        });
+    }
     match case.simulation.dimension {
         2 => scene_set_d::<2>(case, path, body),
         _ => scene_set_d::<3>(case, path, body),

@@ -1,0 +1,3 @@
+//! mps-gen: placeholder.
+#[test]
+fn runs() {}
