@@ -111,10 +111,18 @@ impl ParticleSet {
                 return Err(format!("`section` has {} entries for {n} points", s.len()));
             }
         }
-        if let Some(i) = self.pos.iter().position(|p| p.iter().any(|x| !x.is_finite())) {
+        if let Some(i) = self
+            .pos
+            .iter()
+            .position(|p| p.iter().any(|x| !x.is_finite()))
+        {
             return Err(format!("point {i} has a non-finite coordinate"));
         }
-        if let Some(i) = self.normal.iter().position(|p| p.iter().any(|x| !x.is_finite())) {
+        if let Some(i) = self
+            .normal
+            .iter()
+            .position(|p| p.iter().any(|x| !x.is_finite()))
+        {
             return Err(format!("the normal of point {i} is not finite"));
         }
         if let Some(i) = self.kind.iter().position(|&k| k > kind::INTERIOR) {
@@ -146,13 +154,25 @@ impl ParticleSet {
             "    <Piece NumberOfPoints=\"{n}\" NumberOfCells=\"{n}\">\n      <PointData Scalars=\"kind\" Vectors=\"normal\">"
         );
         array(&mut s, "kind", 1, Data::U8(&self.kind), ascii);
-        array(&mut s, "normal", 3, Data::F64(self.normal.as_flattened()), ascii);
+        array(
+            &mut s,
+            "normal",
+            3,
+            Data::F64(self.normal.as_flattened()),
+            ascii,
+        );
         array(&mut s, "body", 1, Data::U32(&self.body), ascii);
         if let Some(sec) = &self.section {
             array(&mut s, "section", 1, Data::I32(sec), ascii);
         }
         s.push_str("      </PointData>\n      <Points>\n");
-        array(&mut s, "Points", 3, Data::F64(self.pos.as_flattened()), ascii);
+        array(
+            &mut s,
+            "Points",
+            3,
+            Data::F64(self.pos.as_flattened()),
+            ascii,
+        );
         s.push_str("      </Points>\n      <Cells>\n");
         let ids: Vec<i64> = (0..n as i64).collect();
         let offs: Vec<i64> = (1..=n as i64).collect();
@@ -201,7 +221,10 @@ impl ParticleSet {
         };
         got.map_err(|e| format!("{shown}: cannot read: {e}"))?;
         let text = std::str::from_utf8(&bytes).map_err(|e| {
-            format!("{shown}: not a particle set: not UTF-8 text (a .vtu is XML) at byte {}", e.valid_up_to())
+            format!(
+                "{shown}: not a particle set: not UTF-8 text (a .vtu is XML) at byte {}",
+                e.valid_up_to()
+            )
         })?;
         Self::read_vtu(text).map_err(|e| format!("{shown}: {e}"))
     }
@@ -231,19 +254,35 @@ fn join<T: std::fmt::Display>(v: &[T]) -> String {
 fn array(out: &mut String, name: &str, components: usize, d: Data, ascii: bool) {
     let (ty, bytes, text): (&str, Vec<u8>, String) = match d {
         Data::F64(x) if ascii => ("Float64", vec![], join(x)),
-        Data::F64(x) => ("Float64", x.iter().flat_map(|v| v.to_le_bytes()).collect(), String::new()),
+        Data::F64(x) => (
+            "Float64",
+            x.iter().flat_map(|v| v.to_le_bytes()).collect(),
+            String::new(),
+        ),
         Data::U8(x) if ascii => ("UInt8", vec![], join(x)),
         Data::U8(x) => ("UInt8", x.to_vec(), String::new()),
         Data::U32(x) if ascii => ("UInt32", vec![], join(x)),
-        Data::U32(x) => ("UInt32", x.iter().flat_map(|v| v.to_le_bytes()).collect(), String::new()),
+        Data::U32(x) => (
+            "UInt32",
+            x.iter().flat_map(|v| v.to_le_bytes()).collect(),
+            String::new(),
+        ),
         Data::I32(x) if ascii => ("Int32", vec![], join(x)),
-        Data::I32(x) => ("Int32", x.iter().flat_map(|v| v.to_le_bytes()).collect(), String::new()),
+        Data::I32(x) => (
+            "Int32",
+            x.iter().flat_map(|v| v.to_le_bytes()).collect(),
+            String::new(),
+        ),
         Data::I64(x) if ascii => ("Int64", vec![], join(x)),
-        Data::I64(x) => ("Int64", x.iter().flat_map(|v| v.to_le_bytes()).collect(), String::new()),
+        Data::I64(x) => (
+            "Int64",
+            x.iter().flat_map(|v| v.to_le_bytes()).collect(),
+            String::new(),
+        ),
     };
-    let _ = write!(
+    let _ = writeln!(
         out,
-        "        <DataArray type=\"{ty}\" Name=\"{name}\" NumberOfComponents=\"{components}\" format=\"{}\">\n",
+        "        <DataArray type=\"{ty}\" Name=\"{name}\" NumberOfComponents=\"{components}\" format=\"{}\">",
         if ascii { "ascii" } else { "binary" }
     );
     if ascii {
@@ -270,7 +309,10 @@ struct Element<'a> {
 
 impl<'a> Element<'a> {
     fn attr(&self, key: &str) -> Option<&str> {
-        self.attrs.iter().find(|(k, _)| *k == key).map(|(_, v)| v.as_str())
+        self.attrs
+            .iter()
+            .find(|(k, _)| *k == key)
+            .map(|(_, v)| v.as_str())
     }
 
     fn children_named<'s>(&'s self, name: &'s str) -> impl Iterator<Item = &'s Element<'a>> + 's {
@@ -279,7 +321,11 @@ impl<'a> Element<'a> {
 }
 
 fn line_of(text: &str, at: usize) -> usize {
-    text.as_bytes()[..at.min(text.len())].iter().filter(|&&b| b == b'\n').count() + 1
+    text.as_bytes()[..at.min(text.len())]
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+        + 1
 }
 
 fn unescape(v: &str) -> String {
@@ -298,7 +344,9 @@ fn unescape(v: &str) -> String {
 /// nesting deeper than 64 is refused.
 fn parse_xml(text: &str) -> Result<Element<'_>, String> {
     let b = text.as_bytes();
-    let err = |at: usize, what: &str| format!("not well-formed XML at line {}: {what}", line_of(text, at));
+    let err = |at: usize, what: &str| {
+        format!("not well-formed XML at line {}: {what}", line_of(text, at))
+    };
     let mut stack: Vec<Element> = Vec::new();
     let mut root: Option<Element> = None;
     let mut i = 0usize;
@@ -316,23 +364,35 @@ fn parse_xml(text: &str) -> Result<Element<'_>, String> {
         }
         let rest = &text[i..];
         if rest.starts_with("<?") {
-            let k = rest.find("?>").ok_or_else(|| err(i, "unterminated <?...?>"))?;
+            let k = rest
+                .find("?>")
+                .ok_or_else(|| err(i, "unterminated <?...?>"))?;
             i += k + 2;
         } else if rest.starts_with("<!--") {
-            let k = rest.find("-->").ok_or_else(|| err(i, "unterminated comment"))?;
+            let k = rest
+                .find("-->")
+                .ok_or_else(|| err(i, "unterminated comment"))?;
             i += k + 3;
         } else if rest.starts_with("<![CDATA[") {
-            let k = rest.find("]]>").ok_or_else(|| err(i, "unterminated CDATA"))?;
-            let top = stack.last_mut().ok_or_else(|| err(i, "CDATA outside the root element"))?;
+            let k = rest
+                .find("]]>")
+                .ok_or_else(|| err(i, "unterminated CDATA"))?;
+            let top = stack
+                .last_mut()
+                .ok_or_else(|| err(i, "CDATA outside the root element"))?;
             top.text.push(&rest[9..k]);
             i += k + 3;
         } else if rest.starts_with("<!") {
-            let k = rest.find('>').ok_or_else(|| err(i, "unterminated <!...>"))?;
+            let k = rest
+                .find('>')
+                .ok_or_else(|| err(i, "unterminated <!...>"))?;
             i += k + 1;
         } else if let Some(r) = rest.strip_prefix("</") {
             let k = r.find('>').ok_or_else(|| err(i, "unterminated end tag"))?;
             let name = r[..k].trim();
-            let el = stack.pop().ok_or_else(|| err(i, &format!("</{name}> closes nothing")))?;
+            let el = stack
+                .pop()
+                .ok_or_else(|| err(i, &format!("</{name}> closes nothing")))?;
             if el.name != name {
                 return Err(err(i, &format!("</{name}> closes <{}>", el.name)));
             }
@@ -377,9 +437,14 @@ fn parse_xml(text: &str) -> Result<Element<'_>, String> {
                     closed = true;
                     break;
                 }
-                let eq = text[i..].find('=').map(|k| i + k).ok_or_else(|| err(i, "an attribute without a value"))?;
+                let eq = text[i..]
+                    .find('=')
+                    .map(|k| i + k)
+                    .ok_or_else(|| err(i, "an attribute without a value"))?;
                 let key = text[i..eq].trim();
-                if key.is_empty() || key.contains(|c: char| c.is_whitespace() || c == '>' || c == '<') {
+                if key.is_empty()
+                    || key.contains(|c: char| c.is_whitespace() || c == '>' || c == '<')
+                {
                     return Err(err(i, &format!("a malformed attribute in <{name}>")));
                 }
                 let mut j = eq + 1;
@@ -426,7 +491,10 @@ fn parse_xml(text: &str) -> Result<Element<'_>, String> {
         }
     }
     if let Some(open) = stack.last() {
-        return Err(err(open.at, &format!("<{}> is never closed (file truncated?)", open.name)));
+        return Err(err(
+            open.at,
+            &format!("<{}> is never closed (file truncated?)", open.name),
+        ));
     }
     root.ok_or_else(|| "not a particle set: no XML element (empty file?)".to_string())
 }
@@ -459,7 +527,8 @@ fn decode_base64(pieces: &[&str]) -> Result<Vec<u8>, String> {
         }
         let mut n = 0u32;
         for (k, &c) in quad[..data].iter().enumerate() {
-            let v = b64_value(c).ok_or_else(|| format!("invalid base64 character {:?}", c as char))?;
+            let v =
+                b64_value(c).ok_or_else(|| format!("invalid base64 character {:?}", c as char))?;
             n |= v << (18 - 6 * k);
         }
         let bytes = n.to_be_bytes();
@@ -531,9 +600,14 @@ struct Format {
 }
 
 fn decode_array(el: &Element, what: &str, fmt: &Format) -> Result<Array, String> {
-    let ty = el.attr("type").ok_or_else(|| format!("{what}: no `type` attribute"))?;
-    let (size, integer) =
-        type_info(ty).ok_or_else(|| format!("{what}: unsupported type `{ty}` (expected a VTK scalar type such as Float64 or UInt8)"))?;
+    let ty = el
+        .attr("type")
+        .ok_or_else(|| format!("{what}: no `type` attribute"))?;
+    let (size, integer) = type_info(ty).ok_or_else(|| {
+        format!(
+            "{what}: unsupported type `{ty}` (expected a VTK scalar type such as Float64 or UInt8)"
+        )
+    })?;
     let components = match el.attr("NumberOfComponents") {
         None => 1,
         Some(v) => v
@@ -541,7 +615,9 @@ fn decode_array(el: &Element, what: &str, fmt: &Format) -> Result<Array, String>
             .parse::<usize>()
             .ok()
             .filter(|&c| (1..=64).contains(&c))
-            .ok_or_else(|| format!("{what}: NumberOfComponents=\"{v}\" is not a number from 1 to 64"))?,
+            .ok_or_else(|| {
+                format!("{what}: NumberOfComponents=\"{v}\" is not a number from 1 to 64")
+            })?,
     };
     let format = el.attr("format").unwrap_or("ascii");
     let values = match format {
@@ -593,25 +669,40 @@ fn decode_array(el: &Element, what: &str, fmt: &Format) -> Result<Array, String>
 
 fn read_doc(root: &Element) -> Result<ParticleSet, String> {
     if root.name != "VTKFile" {
-        return Err(format!("not a particle set: the root element is <{}>, not <VTKFile>", root.name));
+        return Err(format!(
+            "not a particle set: the root element is <{}>, not <VTKFile>",
+            root.name
+        ));
     }
     match root.attr("type") {
         Some("UnstructuredGrid") => {}
-        Some(t) => return Err(format!("not a particle set: VTKFile type=\"{t}\", expected UnstructuredGrid")),
+        Some(t) => {
+            return Err(format!(
+                "not a particle set: VTKFile type=\"{t}\", expected UnstructuredGrid"
+            ))
+        }
         None => return Err("not a particle set: VTKFile has no type attribute".into()),
     }
     if let Some(bo) = root.attr("byte_order") {
         if bo != "LittleEndian" {
-            return Err(format!("byte_order=\"{bo}\" is not supported (only LittleEndian)"));
+            return Err(format!(
+                "byte_order=\"{bo}\" is not supported (only LittleEndian)"
+            ));
         }
     }
     if let Some(c) = root.attr("compressor") {
-        return Err(format!("compressed arrays ({c}) are not supported; save the file uncompressed"));
+        return Err(format!(
+            "compressed arrays ({c}) are not supported; save the file uncompressed"
+        ));
     }
     let header_u64 = match root.attr("header_type") {
         None | Some("UInt32") => false,
         Some("UInt64") => true,
-        Some(h) => return Err(format!("header_type=\"{h}\" is not supported (UInt64 or UInt32)")),
+        Some(h) => {
+            return Err(format!(
+                "header_type=\"{h}\" is not supported (UInt64 or UInt32)"
+            ))
+        }
     };
     let fmt = Format { header_u64 };
     let grids: Vec<&Element> = root.children_named("UnstructuredGrid").collect();
@@ -624,9 +715,16 @@ fn read_doc(root: &Element) -> Result<ParticleSet, String> {
     let piece = match pieces.as_slice() {
         [p] => *p,
         [] => return Err("no <Piece> in the <UnstructuredGrid>".into()),
-        _ => return Err(format!("{} pieces: a particle set has exactly one <Piece>", pieces.len())),
+        _ => {
+            return Err(format!(
+                "{} pieces: a particle set has exactly one <Piece>",
+                pieces.len()
+            ))
+        }
     };
-    let n_attr = piece.attr("NumberOfPoints").ok_or("<Piece> has no NumberOfPoints")?;
+    let n_attr = piece
+        .attr("NumberOfPoints")
+        .ok_or("<Piece> has no NumberOfPoints")?;
     let n: usize = n_attr
         .trim()
         .parse()
@@ -635,7 +733,10 @@ fn read_doc(root: &Element) -> Result<ParticleSet, String> {
     // FieldData: under the grid (as VTK writes it) or the piece.
     let mut dp = None;
     let mut version = None;
-    for fd in grid.children_named("FieldData").chain(piece.children_named("FieldData")) {
+    for fd in grid
+        .children_named("FieldData")
+        .chain(piece.children_named("FieldData"))
+    {
         for a in fd.children_named("DataArray") {
             let name = a.attr("Name").unwrap_or("");
             if name != "dp" && name != "particle_set_version" {
@@ -665,9 +766,15 @@ fn read_doc(root: &Element) -> Result<ParticleSet, String> {
     }
 
     let get = |parent: Option<&Element>, name: &str, what: &str| -> Result<Option<Array>, String> {
-        let Some(parent) = parent else { return Ok(None) };
-        let mut found = parent.children_named("DataArray").filter(|a| a.attr("Name") == Some(name));
-        let Some(el) = found.next() else { return Ok(None) };
+        let Some(parent) = parent else {
+            return Ok(None);
+        };
+        let mut found = parent
+            .children_named("DataArray")
+            .filter(|a| a.attr("Name") == Some(name));
+        let Some(el) = found.next() else {
+            return Ok(None);
+        };
         if found.next().is_some() {
             return Err(format!("two {what} arrays"));
         }
@@ -675,9 +782,14 @@ fn read_doc(root: &Element) -> Result<ParticleSet, String> {
     };
     let check_len = |a: &Array, what: &str, comps: usize| -> Result<(), String> {
         if a.components != comps {
-            return Err(format!("{what}: {} components, expected {comps}", a.components));
+            return Err(format!(
+                "{what}: {} components, expected {comps}",
+                a.components
+            ));
         }
-        let want = n.checked_mul(comps).ok_or_else(|| format!("NumberOfPoints={n} is too large"))?;
+        let want = n
+            .checked_mul(comps)
+            .ok_or_else(|| format!("NumberOfPoints={n} is too large"))?;
         if a.values.len() != want {
             return Err(format!(
                 "{what}: {} values, expected {want} ({n} points x {comps})",
@@ -721,7 +833,10 @@ fn read_doc(root: &Element) -> Result<ParticleSet, String> {
             return Err(format!("{what}: type is not an integer type"));
         }
         if let Some(i) = a.values.iter().position(|&v| !(v >= lo && v <= hi)) {
-            return Err(format!("{what}: value {} at point {i} is outside [{lo}, {hi}]", a.values[i]));
+            return Err(format!(
+                "{what}: value {} at point {i} is outside [{lo}, {hi}]",
+                a.values[i]
+            ));
         }
         Ok(a.values.clone())
     };
@@ -745,7 +860,8 @@ fn read_doc(root: &Element) -> Result<ParticleSet, String> {
     if normal_a.integer {
         return Err("point array `normal`: integer type; expected Float64 or Float32".into());
     }
-    let triples = |v: &[f64]| -> Vec<[f64; 3]> { v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect() };
+    let triples =
+        |v: &[f64]| -> Vec<[f64; 3]> { v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect() };
     let set = ParticleSet {
         dp,
         pos: triples(&points.values),
@@ -780,7 +896,8 @@ mod tests {
             let s = sample(section);
             for ascii in [false, true] {
                 let text = s.write_vtu(ascii);
-                let r = ParticleSet::read_vtu(&text).unwrap_or_else(|e| panic!("ascii={ascii}: {e}"));
+                let r =
+                    ParticleSet::read_vtu(&text).unwrap_or_else(|e| panic!("ascii={ascii}: {e}"));
                 assert_eq!(r, s, "ascii={ascii} section={section}");
                 assert_eq!(
                     r.pos[1][2].to_bits(),
@@ -803,7 +920,9 @@ mod tests {
         // Header and data encoded as two base64 blocks, UInt32 header: as
         // VTK itself may write them.
         let s = sample(false);
-        let text = s.write_vtu(false).replace("header_type=\"UInt64\"", "header_type=\"UInt32\"");
+        let text = s
+            .write_vtu(false)
+            .replace("header_type=\"UInt64\"", "header_type=\"UInt32\"");
         // Re-encode every binary array with a 4-byte header in its own block.
         let mut out = String::new();
         let mut rest = text.as_str();
@@ -833,21 +952,45 @@ mod tests {
         let good = sample(false).write_vtu(false);
         let ascii = sample(false).write_vtu(true);
         refused("", "no XML element");
-        refused("<VTKFile type=\"PolyData\"></VTKFile>", "expected UnstructuredGrid");
+        refused(
+            "<VTKFile type=\"PolyData\"></VTKFile>",
+            "expected UnstructuredGrid",
+        );
         refused(&good[..good.find("</PointData>").unwrap()], "never closed");
         for cut in (0..good.len()).step_by(97) {
             assert!(ParticleSet::read_vtu(&good[..cut]).is_err(), "cut at {cut}");
         }
-        refused(&good.replace("particle_set_version", "version_x"), "particle_set_version");
-        refused(&good.replace(">1</DataArray>", ">2</DataArray>"), "reads version 1");
-        refused(&good.replace("Name=\"kind\"", "Name=\"kinds\""), "no point array `kind`");
-        refused(&good.replace("NumberOfPoints=\"4\"", "NumberOfPoints=\"5\""), "expected 15");
+        refused(
+            &good.replace("particle_set_version", "version_x"),
+            "particle_set_version",
+        );
+        refused(
+            &good.replace(">1</DataArray>", ">2</DataArray>"),
+            "reads version 1",
+        );
+        refused(
+            &good.replace("Name=\"kind\"", "Name=\"kinds\""),
+            "no point array `kind`",
+        );
+        refused(
+            &good.replace("NumberOfPoints=\"4\"", "NumberOfPoints=\"5\""),
+            "expected 15",
+        );
         refused(
             &good.replace("NumberOfPoints=\"4\"", "NumberOfPoints=\"99999999999999\""),
             "values, expected",
         );
-        refused(&good.replace("format=\"binary\"", "format=\"appended\""), "appended");
-        refused(&good.replace("header_type=\"UInt64\"", "header_type=\"UInt64\" compressor=\"vtkZLibDataCompressor\""), "compressed");
+        refused(
+            &good.replace("format=\"binary\"", "format=\"appended\""),
+            "appended",
+        );
+        refused(
+            &good.replace(
+                "header_type=\"UInt64\"",
+                "header_type=\"UInt64\" compressor=\"vtkZLibDataCompressor\"",
+            ),
+            "compressed",
+        );
         refused(&good.replace("LittleEndian", "BigEndian"), "BigEndian");
         refused(&ascii.replace("0.0125", "0.0125x"), "is not a number");
         refused(&ascii.replace("0.0125", "nan"), "non-finite");
@@ -861,6 +1004,9 @@ mod tests {
         let end = good[start..].find('\n').unwrap() + start;
         let bad = format!("{}{}{}", &good[..start], base64(&lie), &good[end..]);
         refused(&bad, "claims 1099511627776 bytes");
-        refused(&format!("{}{}{}", &good[..start], "@@@@", &good[end..]), "base64");
+        refused(
+            &format!("{}{}{}", &good[..start], "@@@@", &good[end..]),
+            "base64",
+        );
     }
 }

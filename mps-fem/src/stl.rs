@@ -127,9 +127,13 @@ pub fn parse(bytes: &[u8]) -> Result<Loaded, String> {
         return Err("empty file (0 bytes): not an STL".into());
     }
     let mut warnings = Vec::new();
-    let claimed = (bytes.len() >= 84).then(|| u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as u64);
+    let claimed = (bytes.len() >= 84)
+        .then(|| u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as u64);
     let exact_binary = claimed.is_some_and(|n| 84 + 50 * n == bytes.len() as u64);
-    let first = bytes.iter().position(|b| !b.is_ascii_whitespace()).unwrap_or(0);
+    let first = bytes
+        .iter()
+        .position(|b| !b.is_ascii_whitespace())
+        .unwrap_or(0);
     let looks_ascii = bytes[first..].starts_with(b"solid");
     let (triangles, format) = if !exact_binary && looks_ascii {
         (parse_ascii(bytes, &mut warnings)?, Format::Ascii)
@@ -157,7 +161,11 @@ pub fn parse(bytes: &[u8]) -> Result<Loaded, String> {
     if triangles.is_empty() {
         return Err(format!(
             "{} STL with no triangles",
-            if format == Format::Ascii { "ASCII" } else { "binary" }
+            if format == Format::Ascii {
+                "ASCII"
+            } else {
+                "binary"
+            }
         ));
     }
     Ok(Loaded {
@@ -215,7 +223,10 @@ fn parse_ascii(bytes: &[u8], warnings: &mut Vec<String>) -> Result<Vec<[[f32; 3]
         offset += line.len();
     }
     if starts.len() > 1 {
-        warnings.push(format!("{} solids in one ASCII file: all are read", starts.len()));
+        warnings.push(format!(
+            "{} solids in one ASCII file: all are read",
+            starts.len()
+        ));
     }
     let mut out = Vec::new();
     for (k, &(begin, line0)) in starts.iter().enumerate() {
@@ -227,7 +238,10 @@ fn parse_ascii(bytes: &[u8], warnings: &mut Vec<String>) -> Result<Vec<[[f32; 3]
         fixed.push_str("solid mesh\n");
         fixed.push_str(body);
         if !body.split_whitespace().any(|w| w == "endsolid") {
-            warnings.push(format!("the solid starting at line {} has no `endsolid`", line0 + 1));
+            warnings.push(format!(
+                "the solid starting at line {} has no `endsolid`",
+                line0 + 1
+            ));
             fixed.push_str("\nendsolid mesh\n");
         }
         let facets = facet_lines(chunk);
@@ -307,6 +321,9 @@ pub struct Hole {
     pub plane: Option<(usize, f64)>,
 }
 
+/// Per hole while counting: edges, min, max, sum of vertices, vertices.
+type HoleSums = (usize, [f64; 3], [f64; 3], [f64; 3], usize);
+
 /// What [`Mesh::check`] found.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Check {
@@ -380,7 +397,10 @@ impl Check {
             );
             // The coordinate plane through 0 holding the most open edges,
             // with the mesh on one side of it: a symmetry plane.
-            let a = (0..3).rev().max_by_key(|&a| self.open_on_plane[a]).unwrap_or(1);
+            let a = (0..3)
+                .rev()
+                .max_by_key(|&a| self.open_on_plane[a])
+                .unwrap_or(1);
             let one_side = self.min[a] >= -tol || self.max[a] <= tol;
             if self.open_on_plane[a] > 0 && one_side {
                 let ax = AXES[a];
@@ -467,7 +487,10 @@ impl Check {
     pub fn report(&self) -> String {
         let mut s = String::new();
         let ext = sub(self.max, self.min);
-        s += &format!("triangles: {}\nvertices: {}\n", self.triangles, self.vertices);
+        s += &format!(
+            "triangles: {}\nvertices: {}\n",
+            self.triangles, self.vertices
+        );
         s += &format!("bounding box: {} to {}\n", fmt3(self.min), fmt3(self.max));
         s += &format!("extent: {} m\n", fmt3(ext));
         s += &format!(
@@ -483,7 +506,10 @@ impl Check {
             if self.oriented() {
                 "yes".to_string()
             } else {
-                format!("no ({} edges used twice in the same direction)", self.misoriented_edges)
+                format!(
+                    "no ({} edges used twice in the same direction)",
+                    self.misoriented_edges
+                )
             }
         );
         s += &format!("open edges: {}\n", self.open_edges);
@@ -501,9 +527,9 @@ impl Check {
                 }
             );
         }
-        for a in 0..3 {
-            if self.open_on_plane[a] > 0 {
-                s += &format!("open edges on the plane {} = 0: {}\n", AXES[a], self.open_on_plane[a]);
+        for (ax, &n) in AXES.iter().zip(&self.open_on_plane) {
+            if n > 0 {
+                s += &format!("open edges on the plane {ax} = 0: {n}\n");
             }
         }
         s += &format!("non-manifold edges: {}\n", self.nonmanifold_edges);
@@ -639,16 +665,21 @@ impl Mesh {
         1e-12 * self.diagonal().powi(2)
     }
 
-    /// Is triangle t degenerate (a repeated vertex, or zero area)?
-    pub fn is_degenerate(&self, t: usize) -> bool {
+    /// Is triangle t degenerate (a repeated vertex, or an area at most
+    /// `threshold`, normally [`Mesh::area_threshold`])?
+    pub fn is_degenerate(&self, t: usize, threshold: f64) -> bool {
         let [a, b, c] = self.triangles[t];
-        a == b || b == c || a == c || 0.5 * norm(self.area_vector(t)) <= self.area_threshold()
+        a == b || b == c || a == c || 0.5 * norm(self.area_vector(t)) <= threshold
     }
 
     /// Signed volume (divergence theorem about the bounding-box centre).
     pub fn signed_volume(&self) -> f64 {
         let (lo, hi) = self.bbox();
-        let c = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), 0.5 * (lo[2] + hi[2])];
+        let c = [
+            0.5 * (lo[0] + hi[0]),
+            0.5 * (lo[1] + hi[1]),
+            0.5 * (lo[2] + hi[2]),
+        ];
         self.volume_about(c, 0..self.triangles.len())
     }
 
@@ -688,7 +719,11 @@ impl Mesh {
     fn key_midpoint(&self, key: u64) -> [f64; 3] {
         let (a, b) = ((key >> 32) as usize, (key & 0xffff_ffff) as usize);
         let (p, q) = (self.vertices[a], self.vertices[b]);
-        [0.5 * (p[0] + q[0]), 0.5 * (p[1] + q[1]), 0.5 * (p[2] + q[2])]
+        [
+            0.5 * (p[0] + q[0]),
+            0.5 * (p[1] + q[1]),
+            0.5 * (p[2] + q[2]),
+        ]
     }
 
     /// Analyses the mesh as it is (nothing is changed).
@@ -701,7 +736,10 @@ impl Mesh {
             triangles: self.triangles.len(),
             vertices: {
                 let mut used = vec![false; self.vertices.len()];
-                self.triangles.iter().flatten().for_each(|&i| used[i as usize] = true);
+                self.triangles
+                    .iter()
+                    .flatten()
+                    .for_each(|&i| used[i as usize] = true);
                 used.iter().filter(|&&u| u).count()
             },
             min,
@@ -721,7 +759,9 @@ impl Mesh {
             opposite_duplicates: 0,
             components: 0,
             volume: self.signed_volume(),
-            area: (0..self.triangles.len()).map(|t| 0.5 * norm(self.area_vector(t))).sum(),
+            area: (0..self.triangles.len())
+                .map(|t| 0.5 * norm(self.area_vector(t)))
+                .sum(),
         };
         let mut open_keys = Vec::new();
         // Sorted for determinism (the first-of reports).
@@ -751,26 +791,30 @@ impl Mesh {
         for &key in &open_keys {
             union(&mut parent, (key >> 32) as u32, (key & 0xffff_ffff) as u32);
         }
-        let mut holes: HashMap<u32, (usize, [f64; 3], [f64; 3], [f64; 3], usize)> = HashMap::new();
+        let mut holes: HashMap<u32, HoleSums> = HashMap::new();
         let mut counted = vec![false; self.vertices.len()];
         for &key in &open_keys {
             let (a, b) = ((key >> 32) as u32, (key & 0xffff_ffff) as u32);
             let root = find(&mut parent, a);
-            let h = holes
-                .entry(root)
-                .or_insert((0, [f64::INFINITY; 3], [f64::NEG_INFINITY; 3], [0.0; 3], 0));
+            let h = holes.entry(root).or_insert((
+                0,
+                [f64::INFINITY; 3],
+                [f64::NEG_INFINITY; 3],
+                [0.0; 3],
+                0,
+            ));
             h.0 += 1;
             for v in [a, b] {
                 let p = self.vertices[v as usize];
-                for k in 0..3 {
-                    h.1[k] = h.1[k].min(p[k]);
-                    h.2[k] = h.2[k].max(p[k]);
+                for (k, &x) in p.iter().enumerate() {
+                    h.1[k] = h.1[k].min(x);
+                    h.2[k] = h.2[k].max(x);
+                    if !counted[v as usize] {
+                        h.3[k] += x;
+                    }
                 }
                 if !counted[v as usize] {
                     counted[v as usize] = true;
-                    for k in 0..3 {
-                        h.3[k] += p[k];
-                    }
                     h.4 += 1;
                 }
             }
@@ -779,9 +823,13 @@ impl Mesh {
             // as a transom's edge at an open deck, does not count).
             let (p, q) = (self.vertices[a as usize], self.vertices[b as usize]);
             let owner = self.triangles[edges[&key].tris[0] as usize];
-            let third = owner.iter().find(|&&v| v != a && v != b).map(|&v| self.vertices[v as usize]);
+            let third = owner
+                .iter()
+                .find(|&&v| v != a && v != b)
+                .map(|&v| self.vertices[v as usize]);
             for k in 0..3 {
-                if p[k].abs() <= tol && q[k].abs() <= tol && third.is_some_and(|r| r[k].abs() > tol) {
+                if p[k].abs() <= tol && q[k].abs() <= tol && third.is_some_and(|r| r[k].abs() > tol)
+                {
                     c.open_on_plane[k] += 1;
                 }
             }
@@ -804,9 +852,11 @@ impl Mesh {
             })
             .collect();
         holes.sort_by(|a, b| {
-            b.edges
-                .cmp(&a.edges)
-                .then(a.centre.partial_cmp(&b.centre).unwrap_or(std::cmp::Ordering::Equal))
+            b.edges.cmp(&a.edges).then(
+                a.centre
+                    .partial_cmp(&b.centre)
+                    .unwrap_or(std::cmp::Ordering::Equal),
+            )
         });
         c.holes = holes;
         // Degenerate and duplicate triangles.
@@ -855,7 +905,8 @@ impl Mesh {
     pub fn clean(&mut self) -> Vec<String> {
         let mut warnings = Vec::new();
         let before = self.triangles.len();
-        self.triangles.retain(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2]);
+        self.triangles
+            .retain(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2]);
         let collapsed = before - self.triangles.len();
         if collapsed > 0 {
             warnings.push(format!(
@@ -881,14 +932,21 @@ impl Mesh {
             for &t in p.iter().take(pairs).chain(q.iter().take(pairs)) {
                 keep[t] = false;
             }
-            let rest: Vec<usize> = p.iter().skip(pairs).chain(q.iter().skip(pairs)).copied().collect();
+            let rest: Vec<usize> = p
+                .iter()
+                .skip(pairs)
+                .chain(q.iter().skip(pairs))
+                .copied()
+                .collect();
             for &t in rest.iter().skip(1) {
                 keep[t] = false;
                 same += 1;
             }
         }
         if same > 0 {
-            warnings.push(format!("{same} duplicate triangles (same vertices, same facing): dropped"));
+            warnings.push(format!(
+                "{same} duplicate triangles (same vertices, same facing): dropped"
+            ));
         }
         if opposite > 0 {
             warnings.push(format!(
@@ -902,7 +960,10 @@ impl Mesh {
                 keep[k - 1]
             });
         }
-        let degenerate = (0..self.triangles.len()).filter(|&t| self.is_degenerate(t)).count();
+        let thr = self.area_threshold();
+        let degenerate = (0..self.triangles.len())
+            .filter(|&t| self.is_degenerate(t, thr))
+            .count();
         if degenerate > 0 {
             warnings.push(format!(
                 "{degenerate} degenerate triangles of zero area (below {:.1e} m^2): ignored for distances and normals",
@@ -916,16 +977,38 @@ impl Mesh {
     /// origin), then translates every vertex.
     pub fn transform(&mut self, scale: f64, rotate_deg: [f64; 3], translate: [f64; 3]) {
         let [ax, ay, az] = rotate_deg.map(f64::to_radians);
-        let rx = |p: [f64; 3]| [p[0], ax.cos() * p[1] - ax.sin() * p[2], ax.sin() * p[1] + ax.cos() * p[2]];
-        let ry = |p: [f64; 3]| [ay.cos() * p[0] + ay.sin() * p[2], p[1], -ay.sin() * p[0] + ay.cos() * p[2]];
-        let rz = |p: [f64; 3]| [az.cos() * p[0] - az.sin() * p[1], az.sin() * p[0] + az.cos() * p[1], p[2]];
+        let rx = |p: [f64; 3]| {
+            [
+                p[0],
+                ax.cos() * p[1] - ax.sin() * p[2],
+                ax.sin() * p[1] + ax.cos() * p[2],
+            ]
+        };
+        let ry = |p: [f64; 3]| {
+            [
+                ay.cos() * p[0] + ay.sin() * p[2],
+                p[1],
+                -ay.sin() * p[0] + ay.cos() * p[2],
+            ]
+        };
+        let rz = |p: [f64; 3]| {
+            [
+                az.cos() * p[0] - az.sin() * p[1],
+                az.sin() * p[0] + az.cos() * p[1],
+                p[2],
+            ]
+        };
         let rotate = rotate_deg != [0.0; 3];
         for v in &mut self.vertices {
             let mut p = v.map(|x| x * scale);
             if rotate {
                 p = rz(ry(rx(p)));
             }
-            *v = [p[0] + translate[0], p[1] + translate[1], p[2] + translate[2]];
+            *v = [
+                p[0] + translate[0],
+                p[1] + translate[1],
+                p[2] + translate[2],
+            ];
         }
     }
 
@@ -964,15 +1047,15 @@ impl Mesh {
             });
         }
         let n = self.vertices.len();
-        let mut image = vec![0u32; n];
+        let mut image = Vec::with_capacity(n);
         for i in 0..n {
             if self.vertices[i][axis] == 0.0 {
-                image[i] = i as u32;
+                image.push(i as u32);
             } else {
                 let mut p = self.vertices[i];
                 p[axis] = -p[axis];
                 self.vertices.push(p);
-                image[i] = (self.vertices.len() - 1) as u32;
+                image.push((self.vertices.len() - 1) as u32);
             }
         }
         let vs = &self.vertices;
@@ -981,7 +1064,13 @@ impl Mesh {
         let mirrored: Vec<[u32; 3]> = self
             .triangles
             .iter()
-            .map(|t| [image[t[0] as usize], image[t[2] as usize], image[t[1] as usize]])
+            .map(|t| {
+                [
+                    image[t[0] as usize],
+                    image[t[2] as usize],
+                    image[t[1] as usize],
+                ]
+            })
             .collect();
         self.triangles.extend(mirrored);
         self.merge_vertices();
@@ -1035,7 +1124,9 @@ impl Mesh {
                                     "not orientable (a Moebius-like surface) near {}",
                                     fmt3(self.key_midpoint(key))
                                 ),
-                                fix: "--fix-normals cannot repair this: fix the mesh in a mesh tool".into(),
+                                fix:
+                                    "--fix-normals cannot repair this: fix the mesh in a mesh tool"
+                                        .into(),
                             });
                         }
                         Some(_) => {}
@@ -1069,7 +1160,11 @@ impl Mesh {
             comps.entry(find(&mut tp, t as u32)).or_default().push(t);
         }
         let (lo, hi) = self.bbox();
-        let c = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), 0.5 * (lo[2] + hi[2])];
+        let c = [
+            0.5 * (lo[0] + hi[0]),
+            0.5 * (lo[1] + hi[1]),
+            0.5 * (lo[2] + hi[2]),
+        ];
         let mut flipped = 0;
         let mut roots: Vec<u32> = comps.keys().copied().collect();
         roots.sort_unstable();
@@ -1093,7 +1188,9 @@ impl Mesh {
         let edges = self.edge_uses();
         if edges.values().any(|e| e.fwd + e.bwd == 2 && e.fwd != e.bwd) {
             return Err(Defect {
-                what: "--cap: the mesh is not consistently oriented, so its holes have no direction".into(),
+                what:
+                    "--cap: the mesh is not consistently oriented, so its holes have no direction"
+                        .into(),
                 fix: "add --fix-normals".into(),
             });
         }
@@ -1178,7 +1275,11 @@ impl Mesh {
                 worst = worst.max(dot(sub(*p, centre), nz).abs());
             }
             // A basis (u, w) of the plane with u x w = n.
-            let helper = if nz[0].abs() < 0.9 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] };
+            let helper = if nz[0].abs() < 0.9 {
+                [1.0, 0.0, 0.0]
+            } else {
+                [0.0, 1.0, 0.0]
+            };
             let u = {
                 let c = cross(helper, nz);
                 let l = norm(c);
@@ -1276,7 +1377,9 @@ pub fn prepare(mut mesh: Mesh, p: &Prepare) -> Result<Prepared, Defect> {
     if p.fix_normals {
         let n = mesh.orient()?;
         if n > 0 {
-            warnings.push(format!("--fix-normals: {n} triangles flipped to agree with their neighbours"));
+            warnings.push(format!(
+                "--fix-normals: {n} triangles flipped to agree with their neighbours"
+            ));
         }
     }
     if p.cap {
@@ -1405,20 +1508,28 @@ fn ear_clip(p: &[[f64; 2]]) -> Option<Vec<[usize; 3]>> {
 
 /// An axis-aligned box, 12 triangles facing outward.
 pub fn box_mesh(min: [f64; 3], max: [f64; 3]) -> Mesh {
-    let v = |i: usize| [
-        if i & 1 == 0 { min[0] } else { max[0] },
-        if i & 2 == 0 { min[1] } else { max[1] },
-        if i & 4 == 0 { min[2] } else { max[2] },
-    ];
+    let v = |i: usize| {
+        [
+            if i & 1 == 0 { min[0] } else { max[0] },
+            if i & 2 == 0 { min[1] } else { max[1] },
+            if i & 4 == 0 { min[2] } else { max[2] },
+        ]
+    };
     Mesh {
         vertices: (0..8).map(v).collect(),
         triangles: vec![
-            [0, 2, 1], [1, 2, 3], // z = min
-            [4, 5, 6], [5, 7, 6], // z = max
-            [0, 1, 4], [1, 5, 4], // y = min
-            [2, 6, 3], [3, 6, 7], // y = max
-            [0, 4, 2], [2, 4, 6], // x = min
-            [1, 3, 5], [3, 7, 5], // x = max
+            [0, 2, 1],
+            [1, 2, 3], // z = min
+            [4, 5, 6],
+            [5, 7, 6], // z = max
+            [0, 1, 4],
+            [1, 5, 4], // y = min
+            [2, 6, 3],
+            [3, 6, 7], // y = max
+            [0, 4, 2],
+            [2, 4, 6], // x = min
+            [1, 3, 5],
+            [3, 7, 5], // x = max
         ],
     }
 }
@@ -1428,9 +1539,18 @@ pub fn box_mesh(min: [f64; 3], max: [f64; 3]) -> Mesh {
 pub fn icosphere(centre: [f64; 3], radius: f64, levels: u32) -> Mesh {
     let t = (1.0 + 5f64.sqrt()) / 2.0;
     let mut v: Vec<[f64; 3]> = vec![
-        [-1.0, t, 0.0], [1.0, t, 0.0], [-1.0, -t, 0.0], [1.0, -t, 0.0],
-        [0.0, -1.0, t], [0.0, 1.0, t], [0.0, -1.0, -t], [0.0, 1.0, -t],
-        [t, 0.0, -1.0], [t, 0.0, 1.0], [-t, 0.0, -1.0], [-t, 0.0, 1.0],
+        [-1.0, t, 0.0],
+        [1.0, t, 0.0],
+        [-1.0, -t, 0.0],
+        [1.0, -t, 0.0],
+        [0.0, -1.0, t],
+        [0.0, 1.0, t],
+        [0.0, -1.0, -t],
+        [0.0, 1.0, -t],
+        [t, 0.0, -1.0],
+        [t, 0.0, 1.0],
+        [-t, 0.0, -1.0],
+        [-t, 0.0, 1.0],
     ];
     let unit = |p: [f64; 3]| {
         let l = norm(p);
@@ -1440,10 +1560,26 @@ pub fn icosphere(centre: [f64; 3], radius: f64, levels: u32) -> Mesh {
         *p = unit(*p);
     }
     let mut f: Vec<[u32; 3]> = vec![
-        [0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11],
-        [1, 5, 9], [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8],
-        [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9],
-        [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1],
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
     ];
     for _ in 0..levels {
         let mut mid: HashMap<u64, u32> = HashMap::new();
@@ -1467,7 +1603,13 @@ pub fn icosphere(centre: [f64; 3], radius: f64, levels: u32) -> Mesh {
     Mesh {
         vertices: v
             .iter()
-            .map(|p| [centre[0] + radius * p[0], centre[1] + radius * p[1], centre[2] + radius * p[2]])
+            .map(|p| {
+                [
+                    centre[0] + radius * p[0],
+                    centre[1] + radius * p[1],
+                    centre[2] + radius * p[2],
+                ]
+            })
             .collect(),
         triangles: f,
     }
@@ -1569,13 +1711,22 @@ mod tests {
         // Third facet, second vertex.
         let bad = text.replacen("vertex 1 0.5 0", "vertex 1 0.5x 0", 1);
         let e = parse(bad.as_bytes()).unwrap_err();
-        assert!(e.contains("bad number `0.5x`") && e.contains("facet"), "{e}");
+        assert!(
+            e.contains("bad number `0.5x`") && e.contains("facet"),
+            "{e}"
+        );
         let e = parse(b"solid x\nendsolid x\n").unwrap_err();
         assert!(e.contains("no triangles"), "{e}");
-        let e = parse(text.replacen("vertex 0 0 0", "vertex 0 nan 0", 1).as_bytes()).unwrap_err();
+        let e = parse(
+            text.replacen("vertex 0 0 0", "vertex 0 nan 0", 1)
+                .as_bytes(),
+        )
+        .unwrap_err();
         assert!(e.contains("`nan`"), "{e}");
         // "solid" alone on the first line, no endsolid: read with a warning.
-        let loose = text.replacen("solid test", "solid", 1).replace("endsolid test\n", "");
+        let loose = text
+            .replacen("solid test", "solid", 1)
+            .replace("endsolid test\n", "");
         let l = parse(loose.as_bytes()).unwrap();
         assert_eq!(l.mesh.triangles.len(), 12);
         assert!(l.warnings.iter().any(|w| w.contains("endsolid")));
@@ -1610,12 +1761,19 @@ mod tests {
 
         let mut dup = unit_box();
         dup.triangles.push(dup.triangles[0]);
-        dup.triangles.push([dup.triangles[1][1], dup.triangles[1][2], dup.triangles[1][0]]);
+        dup.triangles.push([
+            dup.triangles[1][1],
+            dup.triangles[1][2],
+            dup.triangles[1][0],
+        ]);
         dup.triangles.push([0, 0, 1]);
         dup.triangles.push([4, 7, 6]); // and its opposite
         dup.triangles.push([4, 6, 7]);
         let c = dup.check();
-        assert_eq!((c.duplicates, c.opposite_duplicates, c.collapsed), (2, 1, 1));
+        assert_eq!(
+            (c.duplicates, c.opposite_duplicates, c.collapsed),
+            (2, 1, 1)
+        );
         let w = dup.clean();
         assert_eq!(w.len(), 3, "{w:?}");
         assert_eq!(dup.triangles.len(), 12);
@@ -1649,10 +1807,21 @@ mod tests {
     #[test]
     fn ear_clip_handles_concave_and_collinear_outlines() {
         // An L shape with a collinear vertex on its long side.
-        let l = [[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [2.0, 1.0], [1.0, 1.0], [1.0, 2.0], [0.0, 2.0]];
+        let l = [
+            [0.0, 0.0],
+            [1.0, 0.0],
+            [2.0, 0.0],
+            [2.0, 1.0],
+            [1.0, 1.0],
+            [1.0, 2.0],
+            [0.0, 2.0],
+        ];
         let t = ear_clip(&l).unwrap();
         assert_eq!(t.len(), 5);
-        let area: f64 = t.iter().map(|&[a, b, c]| 0.5 * cross2(l[a], l[b], l[c])).sum();
+        let area: f64 = t
+            .iter()
+            .map(|&[a, b, c]| 0.5 * cross2(l[a], l[b], l[c]))
+            .sum();
         assert!((area - 3.0).abs() < 1e-12);
         assert!(t.iter().all(|&[a, b, c]| cross2(l[a], l[b], l[c]) > 0.0));
         // A bow tie is not simple.

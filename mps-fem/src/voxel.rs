@@ -132,8 +132,13 @@ fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
 /// the endpoints in a fixed order, and whether an edge point counts (top-left
 /// rule: a perturbation of q by (e, e d) with 0 < d << 1).
 fn edge_fn(u: [f64; 2], v: [f64; 2], q: [f64; 2]) -> (f64, bool) {
-    let orient = |a: [f64; 2], b: [f64; 2]| (b[0] - a[0]) * (q[1] - a[1]) - (b[1] - a[1]) * (q[0] - a[0]);
-    let e = if (u[0], u[1]) < (v[0], v[1]) { orient(u, v) } else { -orient(v, u) };
+    let orient =
+        |a: [f64; 2], b: [f64; 2]| (b[0] - a[0]) * (q[1] - a[1]) - (b[1] - a[1]) * (q[0] - a[0]);
+    let e = if (u[0], u[1]) < (v[0], v[1]) {
+        orient(u, v)
+    } else {
+        -orient(v, u)
+    };
     let d = [v[0] - u[0], v[1] - u[1]];
     (e, d[1] < 0.0 || (d[1] == 0.0 && d[0] > 0.0))
 }
@@ -175,9 +180,11 @@ fn rasterise(mesh: &Mesh, opts: &Options, k0: [i64; 3], n: [usize; 3]) -> Rows {
         let zlo = pa[1].min(pb[1]).min(pc[1]);
         let zhi = pa[1].max(pb[1]).max(pc[1]);
         let j_lo = ((((ylo - o[1]) / dp - 0.5).ceil() as i64).max(k0[1])) - k0[1];
-        let j_hi = ((((yhi - o[1]) / dp - 0.5).floor() as i64).min(k0[1] + n[1] as i64 - 1)) - k0[1];
+        let j_hi =
+            ((((yhi - o[1]) / dp - 0.5).floor() as i64).min(k0[1] + n[1] as i64 - 1)) - k0[1];
         let k_lo = ((((zlo - o[2]) / dp - 0.5).ceil() as i64).max(k0[2])) - k0[2];
-        let k_hi = ((((zhi - o[2]) / dp - 0.5).floor() as i64).min(k0[2] + n[2] as i64 - 1)) - k0[2];
+        let k_hi =
+            ((((zhi - o[2]) / dp - 0.5).floor() as i64).min(k0[2] + n[2] as i64 - 1)) - k0[2];
         for kk in k_lo..=k_hi {
             let z = o[2] + ((kk + k0[2]) as f64 + 0.5) * dp;
             for jj in j_lo..=j_hi {
@@ -189,18 +196,27 @@ fn rasterise(mesh: &Mesh, opts: &Options, k0: [i64; 3], n: [usize; 3]) -> Rows {
                 let inside = |e: f64, t: bool| e > 0.0 || (e == 0.0 && t);
                 if inside(ea, ta) && inside(eb, tb) && inside(ec, tc) {
                     let w = ea + eb + ec;
-                    let x = if w > 0.0 { (ea * xa + eb * xb + ec * xc) / w } else { xa };
+                    let x = if w > 0.0 {
+                        (ea * xa + eb * xb + ec * xc) / w
+                    } else {
+                        xa
+                    };
                     crossings[jj as usize + n[1] * kk as usize].push((x, sign));
                 }
             }
         }
     }
-    crossings.par_iter_mut().for_each(|r| r.sort_by(|a, b| a.0.total_cmp(&b.0)));
+    crossings
+        .par_iter_mut()
+        .for_each(|r| r.sort_by(|a, b| a.0.total_cmp(&b.0)));
     Rows { k0, n, crossings }
 }
 
 /// The winding number at each lattice point of a row.
-fn row_winding<'a>(row: &'a [(f64, i8)], xs: impl Iterator<Item = f64> + 'a) -> impl Iterator<Item = i32> + 'a {
+fn row_winding<'a>(
+    row: &'a [(f64, i8)],
+    xs: impl Iterator<Item = f64> + 'a,
+) -> impl Iterator<Item = i32> + 'a {
     let total: i32 = row.iter().map(|c| c.1 as i32).sum();
     let mut passed = 0i32;
     let mut at = 0usize;
@@ -230,15 +246,19 @@ fn unit(v: [f64; 3]) -> Option<[f64; 3]> {
 }
 
 fn is_face(loc: &TrianglePointLocation) -> bool {
-    matches!(loc, TrianglePointLocation::OnFace(..) | TrianglePointLocation::OnSolid)
+    matches!(
+        loc,
+        TrianglePointLocation::OnFace(..) | TrianglePointLocation::OnSolid
+    )
 }
 
 /// The parry mesh of the non-degenerate triangles, and their unit normals.
 fn parry_mesh(mesh: &Mesh) -> Result<(TriMesh, Vec<[f64; 3]>), String> {
     let mut idx = Vec::new();
     let mut normals = Vec::new();
+    let thr = mesh.area_threshold();
     for t in 0..mesh.triangles.len() {
-        if mesh.is_degenerate(t) {
+        if mesh.is_degenerate(t, thr) {
             continue;
         }
         if let Some(n) = unit(mesh.area_vector(t)) {
@@ -249,7 +269,11 @@ fn parry_mesh(mesh: &Mesh) -> Result<(TriMesh, Vec<[f64; 3]>), String> {
     if idx.is_empty() {
         return Err("the mesh has no triangle of non-zero area".into());
     }
-    let verts: Vec<Vector> = mesh.vertices.iter().map(|p| Vector::new(p[0], p[1], p[2])).collect();
+    let verts: Vec<Vector> = mesh
+        .vertices
+        .iter()
+        .map(|p| Vector::new(p[0], p[1], p[2]))
+        .collect();
     let tm = TriMesh::with_flags(verts, idx, TriMeshFlags::ORIENTED)
         .map_err(|e| format!("cannot build the distance structure: {e:?}"))?;
     Ok((tm, normals))
@@ -380,7 +404,11 @@ pub fn generate(mesh: &Mesh, opts: &Options) -> Result<(ParticleSet, Report), St
                 } else {
                     match unit(sub(near, p)) {
                         // On an edge between coplanar faces: the face's.
-                        Some(u) if u[0] * face[0] + u[1] * face[1] + u[2] * face[2] < 1.0 - 1e-12 => u,
+                        Some(u)
+                            if u[0] * face[0] + u[1] * face[1] + u[2] * face[2] < 1.0 - 1e-12 =>
+                        {
+                            u
+                        }
                         _ => face,
                     }
                 }
@@ -429,9 +457,7 @@ pub fn generate(mesh: &Mesh, opts: &Options) -> Result<(ParticleSet, Report), St
 fn snap(parts: &mut [Candidate], opts: &Options, rep: &mut Report) {
     let dp = opts.dp;
     let o = opts.origin;
-    let cell = |p: [f64; 3]| -> [i64; 3] {
-        [0, 1, 2].map(|a| ((p[a] - o[a]) / dp).floor() as i64)
-    };
+    let cell = |p: [f64; 3]| -> [i64; 3] { [0, 1, 2].map(|a| ((p[a] - o[a]) / dp).floor() as i64) };
     let min_gap = 0.5 * dp;
     if parts.len() >= 2 {
         rep.min_spacing = dp;
@@ -504,7 +530,8 @@ fn snap(parts: &mut [Candidate], opts: &Options, rep: &mut Report) {
                     if let Some(v) = grid.get(&[ct[0] + dx, ct[1] + dy, ct[2] + dz]) {
                         for &j in v {
                             if j != i {
-                                rep.min_spacing = rep.min_spacing.min(dist(parts[j as usize].pos, p));
+                                rep.min_spacing =
+                                    rep.min_spacing.min(dist(parts[j as usize].pos, p));
                             }
                         }
                     }
@@ -532,7 +559,11 @@ pub fn scene_set(case: &Case, path: &Path, body: u32) -> Result<ParticleSet, Cas
     }
 }
 
-fn scene_set_d<const D: usize>(case: &Case, path: &Path, body: u32) -> Result<ParticleSet, CaseError> {
+fn scene_set_d<const D: usize>(
+    case: &Case,
+    path: &Path,
+    body: u32,
+) -> Result<ParticleSet, CaseError> {
     let scene = Scene::<D>::build(case, path)?;
     let dp = case.dp();
     let tmin = &case.tank().min;
@@ -548,7 +579,11 @@ fn scene_set_d<const D: usize>(case: &Case, path: &Path, body: u32) -> Result<Pa
             n[a] = pos[a].clamp(lo, hi) - pos[a];
         }
         let k = p.kind[i] as u8;
-        let normal = if k == kind::FLUID { [0.0; 3] } else { unit(n).unwrap_or([0.0; 3]) };
+        let normal = if k == kind::FLUID {
+            [0.0; 3]
+        } else {
+            unit(n).unwrap_or([0.0; 3])
+        };
         set.push(pos, k, normal, body);
     }
     Ok(set)
@@ -580,9 +615,8 @@ mod tests {
         for kk in 0..n[2] {
             for jj in 0..n[1] {
                 let row = &rows.crossings[jj + n[1] * kk];
-                let w: Vec<i32> = row_winding(row, (0..n[0]).map(|i| c(0, i))).collect();
-                for i in 0..n[0] {
-                    out.push(([c(0, i), c(1, jj), c(2, kk)], w[i] > 0));
+                for (i, w) in row_winding(row, (0..n[0]).map(|i| c(0, i))).enumerate() {
+                    out.push(([c(0, i), c(1, jj), c(2, kk)], w > 0));
                 }
             }
         }
@@ -602,7 +636,8 @@ mod tests {
                 let pts = winding_inside(mesh, 0.05, origin);
                 for (p, inside) in &pts {
                     let parry = tm.contains_local_point(Vector::new(p[0], p[1], p[2]));
-                    let on_surface = tm.distance_to_local_point(Vector::new(p[0], p[1], p[2]), false) < 1e-12;
+                    let on_surface =
+                        tm.distance_to_local_point(Vector::new(p[0], p[1], p[2]), false) < 1e-12;
                     if parry != *inside && !on_surface {
                         disagree += 1;
                     }
@@ -611,7 +646,12 @@ mod tests {
                         assert_eq!(*inside, exact, "box at {p:?}");
                     }
                 }
-                assert_eq!(disagree, 0, "{name}, origin {origin:?}, {} points", pts.len());
+                assert_eq!(
+                    disagree,
+                    0,
+                    "{name}, origin {origin:?}, {} points",
+                    pts.len()
+                );
             }
         }
     }
@@ -627,10 +667,22 @@ mod tests {
         }
         // Vertices: 0 +x, 1 -x, 2 +y, 3 -y, 4 +z, 5 -z.
         let mut t = Vec::new();
-        for (x, y, z) in [(0, 2, 4), (0, 4, 3), (0, 3, 5), (0, 5, 2), (1, 4, 2), (1, 3, 4), (1, 5, 3), (1, 2, 5)] {
+        for (x, y, z) in [
+            (0, 2, 4),
+            (0, 4, 3),
+            (0, 3, 5),
+            (0, 5, 2),
+            (1, 4, 2),
+            (1, 3, 4),
+            (1, 5, 3),
+            (1, 2, 5),
+        ] {
             t.push([x, y, z]);
         }
-        Mesh { vertices: v, triangles: t }
+        Mesh {
+            vertices: v,
+            triangles: t,
+        }
     }
 
     #[test]

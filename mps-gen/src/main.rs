@@ -102,7 +102,7 @@ enum Axis {
 #[derive(Args, Clone)]
 struct MeshArgs {
     /// Scale factor applied first (0.001 for a hull drawn in millimetres).
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     scale: f64,
     /// Rotation in degrees about x, then y, then z (about the origin, after --scale).
     #[arg(long, num_args = 3, value_names = ["RX", "RY", "RZ"], allow_negative_numbers = true)]
@@ -124,7 +124,7 @@ struct MeshArgs {
 #[derive(Args, Clone)]
 struct LatticeArgs {
     /// Lattice spacing (m).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     dp: Option<f64>,
     /// Output particle set (.vtu), or - for stdout.
     #[arg(short, long)]
@@ -182,15 +182,21 @@ fn prepare_of(m: &MeshArgs) -> Prepare {
 }
 
 fn options_of(l: &LatticeArgs, what: &str) -> Result<Options, Fail> {
-    let dp = l
-        .dp
-        .ok_or_else(|| Fail::Input(format!("{what}: --dp DP (the lattice spacing, m) is required")))?;
+    let dp = l.dp.ok_or_else(|| {
+        Fail::Input(format!(
+            "{what}: --dp DP (the lattice spacing, m) is required"
+        ))
+    })?;
     if !(dp.is_finite() && dp > 0.0) {
-        return Err(Fail::Input(format!("--dp {dp}: the spacing must be a positive number of metres")));
+        return Err(Fail::Input(format!(
+            "--dp {dp}: the spacing must be a positive number of metres"
+        )));
     }
     let layers = l.layers.unwrap_or(4);
     if layers == 0 {
-        return Err(Fail::Input("--layers 0: at least the wall layer (1) is needed".into()));
+        return Err(Fail::Input(
+            "--layers 0: at least the wall layer (1) is needed".into(),
+        ));
     }
     if !(l.snap_depth.is_finite() && (0.0..=1.0).contains(&l.snap_depth)) {
         return Err(Fail::Input(format!(
@@ -213,8 +219,11 @@ fn options_of(l: &LatticeArgs, what: &str) -> Result<Options, Fail> {
 }
 
 fn out_of(out: &Option<PathBuf>, what: &str) -> Result<PathBuf, Fail> {
-    out.clone()
-        .ok_or_else(|| Fail::Input(format!("{what}: -o OUT.vtu (or -o - for stdout) is required")))
+    out.clone().ok_or_else(|| {
+        Fail::Input(format!(
+            "{what}: -o OUT.vtu (or -o - for stdout) is required"
+        ))
+    })
 }
 
 fn write(set: &ParticleSet, out: &Path, ascii: bool) -> Result<usize, Fail> {
@@ -234,7 +243,15 @@ fn defect(file: &str, d: Defect) -> Fail {
     Fail::Input(format!("{file}: {d}"))
 }
 
-fn summary(name: &str, check: &stl::Check, opts: &Options, rep: &Report, out: &Path, bytes: usize, t: f64) {
+fn summary(
+    name: &str,
+    check: &stl::Check,
+    opts: &Options,
+    rep: &Report,
+    out: &Path,
+    bytes: usize,
+    t: f64,
+) {
     let dp = opts.dp;
     eprintln!(
         "mps-gen: {name}: {} triangles, closed, consistently oriented, volume {:.6} m^3, bounding box {} to {}",
@@ -283,7 +300,11 @@ fn summary(name: &str, check: &stl::Check, opts: &Options, rep: &Report, out: &P
     }
     eprintln!(
         "mps-gen: wrote {} ({bytes} bytes) in {t:.2} s",
-        if out.as_os_str() == "-" { "<stdout>".into() } else { out.display().to_string() }
+        if out.as_os_str() == "-" {
+            "<stdout>".into()
+        } else {
+            out.display().to_string()
+        }
     );
 }
 
@@ -305,7 +326,13 @@ fn warn_report(rep: &Report, quiet: bool) {
     }
 }
 
-fn run_mesh(name: &str, mesh: stl::Mesh, prep: &Prepare, lat: &LatticeArgs, start: Instant) -> Result<(), Fail> {
+fn run_mesh(
+    name: &str,
+    mesh: stl::Mesh,
+    prep: &Prepare,
+    lat: &LatticeArgs,
+    start: Instant,
+) -> Result<(), Fail> {
     let opts = options_of(lat, name)?;
     let out = out_of(&lat.out, name)?;
     let p = stl::prepare(mesh, prep).map_err(|d| defect(name, d))?;
@@ -313,14 +340,17 @@ fn run_mesh(name: &str, mesh: stl::Mesh, prep: &Prepare, lat: &LatticeArgs, star
         for w in &p.warnings {
             eprintln!("mps-gen: warning: {name}: {w}");
         }
-        let largest = (0..3).map(|a| p.check.max[a] - p.check.min[a]).fold(0.0, f64::max);
+        let largest = (0..3)
+            .map(|a| p.check.max[a] - p.check.min[a])
+            .fold(0.0, f64::max);
         if largest > 100.0 {
             eprintln!(
                 "mps-gen: warning: {name}: the largest extent is {largest:.1} m: if the hull was drawn in millimetres, use --scale 0.001"
             );
         }
     }
-    let (set, rep) = voxel::generate(&p.mesh, &opts).map_err(|e| Fail::Input(format!("{name}: {e}")))?;
+    let (set, rep) =
+        voxel::generate(&p.mesh, &opts).map_err(|e| Fail::Input(format!("{name}: {e}")))?;
     if set.is_empty() {
         return Err(Fail::Input(format!(
             "{name}: no lattice point lies inside the mesh (dp = {} m against an extent of {}): use a smaller --dp",
@@ -328,11 +358,20 @@ fn run_mesh(name: &str, mesh: stl::Mesh, prep: &Prepare, lat: &LatticeArgs, star
             stl::fmt3([0, 1, 2].map(|a| p.check.max[a] - p.check.min[a]))
         )));
     }
-    set.validate().map_err(|e| Fail::Run(format!("{name}: internal error, the set is invalid: {e}")))?;
+    set.validate()
+        .map_err(|e| Fail::Run(format!("{name}: internal error, the set is invalid: {e}")))?;
     let bytes = write(&set, &out, lat.ascii)?;
     warn_report(&rep, lat.quiet);
     if !lat.quiet {
-        summary(name, &p.check, &opts, &rep, &out, bytes, start.elapsed().as_secs_f64());
+        summary(
+            name,
+            &p.check,
+            &opts,
+            &rep,
+            &out,
+            bytes,
+            start.elapsed().as_secs_f64(),
+        );
     }
     Ok(())
 }
@@ -342,7 +381,9 @@ fn run(cli: Cli) -> Result<(), Fail> {
     match cli.command {
         None => {
             let hull = cli.hull.ok_or_else(|| {
-                Fail::Input("no hull given: mps-gen HULL.stl --dp DP -o OUT.vtu (see --help)".into())
+                Fail::Input(
+                    "no hull given: mps-gen HULL.stl --dp DP -o OUT.vtu (see --help)".into(),
+                )
             })?;
             let name = stl::display_name(&hull);
             let loaded = stl::read_path(&hull).map_err(Fail::Input)?;
@@ -351,7 +392,13 @@ fn run(cli: Cli) -> Result<(), Fail> {
                     eprintln!("mps-gen: warning: {name}: {w}");
                 }
             }
-            run_mesh(&name, loaded.mesh, &prepare_of(&cli.mesh), &cli.lattice, start)
+            run_mesh(
+                &name,
+                loaded.mesh,
+                &prepare_of(&cli.mesh),
+                &cli.lattice,
+                start,
+            )
         }
         Some(Command::Box { min, max, lattice }) => {
             let (lo, hi) = ([min[0], min[1], min[2]], [max[0], max[1], max[2]]);
@@ -360,7 +407,13 @@ fn run(cli: Cli) -> Result<(), Fail> {
                     "box: --min {lo:?} --max {hi:?}: each max must be finite and above its min"
                 )));
             }
-            run_mesh("box", stl::box_mesh(lo, hi), &Prepare::default(), &lattice, start)
+            run_mesh(
+                "box",
+                stl::box_mesh(lo, hi),
+                &Prepare::default(),
+                &lattice,
+                start,
+            )
         }
         Some(Command::Check { hull, mesh }) => {
             let name = stl::display_name(&hull);
