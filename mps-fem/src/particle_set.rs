@@ -1009,4 +1009,34 @@ mod tests {
             "base64",
         );
     }
+
+    #[test]
+    fn never_panics_on_mutated_text() {
+        let mut seed = 99u64;
+        let mut next = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 33) as usize
+        };
+        let alphabet = b"<>/=\"' AZaz09+-.e\n&;!?[]kind";
+        for ascii in [false, true] {
+            let base = sample(true).write_vtu(ascii).into_bytes();
+            for _ in 0..3000 {
+                let mut b = base.clone();
+                for _ in 0..1 + next() % 4 {
+                    let k = next() % b.len();
+                    match next() % 3 {
+                        0 => b[k] = alphabet[next() % alphabet.len()],
+                        1 => b.insert(k, alphabet[next() % alphabet.len()]),
+                        _ => {
+                            b.truncate(k.max(1));
+                        }
+                    }
+                }
+                let text = String::from_utf8(b).unwrap();
+                let _ = ParticleSet::read_vtu(&text);
+            }
+        }
+    }
 }

@@ -358,6 +358,8 @@ pub struct Check {
     pub opposite_duplicates: usize,
     /// Edge-connected components.
     pub components: usize,
+    /// Components of negative signed volume (inside out).
+    pub inverted_components: usize,
     /// Signed volume (m^3): positive when the normals point outward.
     pub volume: f64,
     pub area: f64,
@@ -471,6 +473,15 @@ impl Check {
                 fix: "check the file".into(),
             });
         }
+        if self.volume > 0.0 && self.inverted_components > 0 {
+            return Some(Defect {
+                what: format!(
+                    "{} of {} components are inside out (negative volume)",
+                    self.inverted_components, self.components
+                ),
+                fix: "use --fix-normals (a cavity, an inner shell, would be filled)".into(),
+            });
+        }
         if self.volume < 0.0 {
             return Some(Defect {
                 what: format!(
@@ -549,7 +560,15 @@ impl Check {
             self.duplicates,
             self.opposite_duplicates
         );
-        s += &format!("components: {}\n", self.components);
+        s += &format!(
+            "components: {}{}\n",
+            self.components,
+            if self.inverted_components > 0 {
+                format!(" ({} inside out)", self.inverted_components)
+            } else {
+                String::new()
+            }
+        );
         s += &format!("surface area: {} m^2\n", self.area);
         s += &format!(
             "volume: {} m^3{}\n",
@@ -758,6 +777,7 @@ impl Mesh {
             duplicates: 0,
             opposite_duplicates: 0,
             components: 0,
+            inverted_components: 0,
             volume: self.signed_volume(),
             area: (0..self.triangles.len())
                 .map(|t| 0.5 * norm(self.area_vector(t)))
@@ -893,9 +913,14 @@ impl Mesh {
                 union(&mut tp, e.tris[0], e.tris[1]);
             }
         }
-        c.components = (0..self.triangles.len() as u32)
-            .filter(|&t| find(&mut tp, t) == t)
-            .count();
+        let centre = [0, 1, 2].map(|a| 0.5 * (min[a] + max[a]));
+        let mut vol: HashMap<u32, f64> = HashMap::new();
+        for t in 0..self.triangles.len() {
+            let v = self.volume_about(centre, std::iter::once(t));
+            *vol.entry(find(&mut tp, t as u32)).or_default() += v;
+        }
+        c.components = vol.len();
+        c.inverted_components = vol.values().filter(|&&v| v < 0.0).count();
         c
     }
 
@@ -1410,6 +1435,12 @@ pub fn prepare(mut mesh: Mesh, p: &Prepare) -> Result<Prepared, Defect> {
     if p.rotate != [0.0; 3] || p.translate != [0.0; 3] {
         mesh.transform(1.0, p.rotate, p.translate);
     }
+    if mesh.vertices.iter().flatten().any(|x| !x.is_finite()) {
+        return Err(Defect {
+            what: "coordinates overflow after --scale, --rotate or --translate".into(),
+            fix: "give smaller factors".into(),
+        });
+    }
     let check = mesh.check();
     if let Some(d) = check.problem() {
         return Err(d);
@@ -1826,5 +1857,58 @@ mod tests {
         assert!(t.iter().all(|&[a, b, c]| cross2(l[a], l[b], l[c]) > 0.0));
         // A bow tie is not simple.
         assert!(ear_clip(&[[0.0, 0.0], [1.0, 1.0], [1.0, 0.0], [0.0, 1.0]]).is_none());
+    }
+
+    /// A small deterministic generator for the mutation tests.
+    fn lcg(seed: &mut u64) -> usize {
+        *seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (*seed >> 33) as usize
+    }
+
+    #[test]
+    fn never_panics_on_mutated_files() {
+        let good_bin = to_binary_stl(&icosphere([0.0; 3], 1.0, 1));
+        let good_ascii = ascii_of(&unit_box()).into_bytes();
+        let mut seed = 12345u64;
+        let mut parsed = 0;
+        for base in [&good_bin, &good_ascii] {
+            for _ in 0..3000 {
+                let mut b = base.clone();
+                let k = lcg(&mut seed) % b.len();
+                match lcg(&mut seed) % 4 {
+                    0 => b.truncate(k),
+                    1 => {
+                        for _ in 0..1 + lcg(&mut seed) % 8 {
+                            let k = lcg(&mut seed) % b.len();
+                            b[k] = lcg(&mut seed) as u8;
+                        }
+                    }
+                    2 => b.insert(k, lcg(&mut seed) as u8),
+                    _ => {
+                        b.remove(k);
+                    }
+                }
+                if let Ok(l) = parse(&b) {
+                    parsed += 1;
+                    let _ = l.mesh.check().report();
+                    let opts = Prepare {
+                        cap: true,
+                        fix_normals: true,
+                        ..Default::default()
+                    };
+                    let _ = prepare(l.mesh.clone(), &opts);
+                    let _ = prepare(
+                        l.mesh,
+                        &Prepare {
+                            mirror: Some(1),
+                            ..Default::default()
+                        },
+                    );
+                }
+            }
+        }
+        assert!(parsed > 100, "{parsed}");
     }
 }

@@ -301,6 +301,20 @@ pub fn generate(mesh: &Mesh, opts: &Options) -> Result<(ParticleSet, Report), St
         return Err("the mesh has no triangles".into());
     }
     let (lo, hi) = mesh.bbox();
+    if (0..3).any(|a| !(lo[a].is_finite() && hi[a].is_finite())) {
+        return Err("the mesh has non-finite coordinates".into());
+    }
+    if (0..3).any(|a| {
+        ((lo[a] - opts.origin[a]) / dp)
+            .abs()
+            .max(((hi[a] - opts.origin[a]) / dp).abs())
+            > 1e15
+    }) {
+        return Err(format!(
+            "the lattice origin {:?} is more than 1e15 dp from the mesh: give an --origin near it",
+            opts.origin
+        ));
+    }
     let mut k0 = [0i64; 3];
     let mut n = [0usize; 3];
     let mut total = 1.0f64;
@@ -728,5 +742,72 @@ mod tests {
                 assert_eq!(inside, l1 < 0.3, "{p:?}");
             }
         }
+    }
+
+    #[test]
+    fn rough_star_shaped_meshes_agree_with_parry() {
+        // A sphere with its vertices pushed in and out along their radius:
+        // rough, but star-shaped, so never self-intersecting: the winding
+        // number and parry's pseudo-normal signs must agree everywhere.
+        let mut seed = 7u64;
+        for round in 0..20 {
+            let mut m = icosphere([0.0; 3], 0.5, 2);
+            for v in m.vertices.iter_mut() {
+                seed = seed
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                let f = 1.0
+                    + 0.8 * (((seed >> 33) % 1000) as f64 / 1000.0 - 0.5) * (round as f64 / 10.0);
+                *v = v.map(|x| x * f);
+            }
+            let opts = Options {
+                fill: round % 2 == 0,
+                ..Options::new(0.05)
+            };
+            let (set, rep) = generate(&m, &opts).unwrap();
+            assert!(set.validate().is_ok());
+            assert!(rep.min_spacing >= 0.5 * 0.05 || set.len() < 2);
+            assert_eq!(
+                (rep.sign_disagreements, rep.negative_winding),
+                (0, 0),
+                "round {round}"
+            );
+            assert!(rep.inside > 0);
+        }
+    }
+
+    #[test]
+    fn refuses_far_origins_and_huge_lattices() {
+        let m = box_mesh([0.0; 3], [1.0; 3]);
+        let far = Options {
+            origin: [1e300, 0.0, 0.0],
+            ..Options::new(0.1)
+        };
+        assert!(generate(&m, &far).unwrap_err().contains("origin"));
+        assert!(generate(&m, &Options::new(1e-4))
+            .unwrap_err()
+            .contains("lattice points"));
+        assert!(generate(&m, &Options::new(f64::NAN)).is_err());
+    }
+
+    #[test]
+    fn overlapping_shells_fill_their_union_and_are_reported() {
+        // Two boxes, one mesh, overlapping: the winding number is 2 in the
+        // overlap (still inside); parry's nearest face there is the other
+        // box's, facing the wrong way: reported as disagreements.
+        let mut m = box_mesh([0.0; 3], [1.0, 0.5, 0.5]);
+        let b = box_mesh([0.5, 0.0, 0.0], [1.5, 0.5, 0.5]);
+        let off = m.vertices.len() as u32;
+        m.vertices.extend(b.vertices);
+        m.triangles
+            .extend(b.triangles.iter().map(|t| t.map(|i| i + off)));
+        let opts = Options {
+            fill: true,
+            ..Options::new(0.05)
+        };
+        let (set, rep) = generate(&m, &opts).unwrap();
+        assert_eq!(rep.inside, 30 * 10 * 10, "the union's lattice points");
+        assert_eq!(set.len(), 30 * 10 * 10);
+        assert!(rep.sign_disagreements > 0);
     }
 }
