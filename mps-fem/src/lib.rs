@@ -18,6 +18,11 @@
 //! Eq. 14 with Rayleigh damping (Eq. 15); [`rigid`] the rigid-body motion
 //! (Eqs. 16-20), [`mooring`] mooring springs, and [`body`] the
 //! rigid-flexible body (Eqs. 21-22).
+//!
+//! Pre-processing (mps-gen, Section 4.2.1): [`stl`] reads, checks and
+//! repairs triangle meshes, [`voxel`] makes body-fitted wall, dummy and
+//! interior particles on the fluid's lattice (and a case's tank), and
+//! [`particle_set`] is the particle-set VTU they are exchanged in.
 
 pub mod beam;
 pub mod bench;

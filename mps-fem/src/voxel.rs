@@ -119,6 +119,10 @@ pub struct Report {
 /// Lattice points allowed in the bounding box.
 pub const MAX_LATTICE: f64 = 1e9;
 
+/// Particles allowed in one set (estimated from the mesh's volume or area
+/// before generating).
+pub const MAX_PARTICLES: f64 = 1e8;
+
 fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
@@ -335,6 +339,24 @@ pub fn generate(mesh: &Mesh, opts: &Options) -> Result<(ParticleSet, Report), St
             hi[0] - lo[0],
             hi[1] - lo[1],
             hi[2] - lo[2]
+        ));
+    }
+    // The particles to expect (each costs about 100 bytes while made).
+    let expect = if opts.fill {
+        mesh.signed_volume().abs() / dp.powi(3)
+    } else {
+        let area: f64 = (0..mesh.triangles.len())
+            .map(|t| {
+                let a = mesh.area_vector(t);
+                0.5 * (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
+            })
+            .sum();
+        area * opts.layers as f64 / (dp * dp)
+    };
+    if expect > MAX_PARTICLES {
+        return Err(format!(
+            "dp = {dp} m would make about {expect:.3e} particles (at most {MAX_PARTICLES:e}): use a larger dp{}",
+            if opts.fill { " or leave out --fill" } else { "" }
         ));
     }
     let (tm, face_normals) = parry_mesh(mesh)?;
@@ -788,6 +810,13 @@ mod tests {
             .unwrap_err()
             .contains("lattice points"));
         assert!(generate(&m, &Options::new(f64::NAN)).is_err());
+        let fill = Options {
+            fill: true,
+            ..Options::new(0.002)
+        };
+        assert!(generate(&m, &fill)
+            .unwrap_err()
+            .contains("leave out --fill"));
     }
 
     #[test]
