@@ -99,8 +99,11 @@ pub struct Report {
     /// Wall particles moved onto their snap depth.
     pub snapped: usize,
     /// Moves refused because they would put two particles closer than
-    /// 0.5 dp (or move one further than 0.5 dp).
+    /// 0.5 dp.
     pub snap_refused: usize,
+    /// Moves not made because they were longer than 0.5 dp (with a snap
+    /// depth other than 0.5).
+    pub snap_too_far: usize,
     /// The longest move (m).
     pub max_move: f64,
     /// The smallest distance between two particles (m); dp when nothing
@@ -521,7 +524,7 @@ fn snap(parts: &mut [Candidate], opts: &Options, rep: &mut Report) {
             continue;
         }
         if len > 0.5 * dp + 1e-12 * dp || c.normal == [0.0; 3] {
-            rep.snap_refused += 1;
+            rep.snap_too_far += 1;
             continue;
         }
         let t = [0, 1, 2].map(|a| c.near[a] - depth * dp * c.normal[a]);

@@ -289,11 +289,16 @@ fn summary(
     );
     match opts.snap_depth {
         Some(s) => eprintln!(
-            "mps-gen: body fitting: {} of {} wall particles moved to {s} dp below the surface (longest move {:.3} dp), {} left on the lattice to keep 0.5 dp spacing; minimum spacing {:.3} dp",
+            "mps-gen: body fitting: {} of {} wall particles moved to {s} dp below the surface (longest move {:.3} dp), {} left on the lattice to keep 0.5 dp spacing{}; minimum spacing {:.3} dp",
             rep.snapped,
             c[1],
             rep.max_move / dp,
             rep.snap_refused,
+            if rep.snap_too_far > 0 {
+                format!(", {} more than 0.5 dp from their target", rep.snap_too_far)
+            } else {
+                String::new()
+            },
             rep.min_spacing / dp
         ),
         None => eprintln!("mps-gen: body fitting off (--no-snap): particles on the lattice"),
