@@ -19,8 +19,12 @@
 //! (Eqs. 16-20), [`mooring`] mooring springs, and [`body`] the
 //! rigid-flexible body (Eqs. 21-22).
 //!
-//! Pre-processing: [`particle_set`] reads and writes particle sets (VTU),
-//! [`sections`] derives beam section properties from them (Eqs. 25-27).
+//! Pre-processing (mps-gen, Section 4.2.1): [`stl`] reads, checks and
+//! repairs triangle meshes, [`voxel`] makes body-fitted wall, dummy and
+//! interior particles on the fluid's lattice (and a case's tank), and
+//! [`particle_set`] is the particle-set VTU they are exchanged in.
+//! [`sections`] derives beam section properties from particle sets
+//! (beam-props, Eqs. 25-27).
 
 pub mod beam;
 pub mod bench;
@@ -46,6 +50,8 @@ pub mod scene;
 pub mod sections;
 pub mod sparse;
 pub mod state;
+pub mod stl;
 pub mod surface;
 pub mod vector;
+pub mod voxel;
 pub mod vtk;
