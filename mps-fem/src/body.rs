@@ -602,6 +602,18 @@ impl Elastic {
                 }
             }
         }
+        for (node, (force, moment)) in loads.fluid.iter().enumerate().take(m.n_nodes()) {
+            let fb = rt * force;
+            for a in 0..dim {
+                f[m.dof(node, a)] += fb[a];
+            }
+            let mb = rt * moment;
+            for a in 0..3 {
+                if let Some(r) = m.rot_dof(node, a) {
+                    f[r] += mb[a];
+                }
+            }
+        }
         f
     }
 
@@ -635,6 +647,10 @@ impl Elastic {
                 force += l.force;
                 moment += (frame.rotation * self.r0[l.node]).cross(&l.force) + l.moment;
             }
+        }
+        for (node, (fo, mo)) in loads.fluid.iter().enumerate().take(m.n_nodes()) {
+            force += fo;
+            moment += (frame.rotation * self.r0[node]).cross(fo) + mo;
         }
         (force, moment)
     }
@@ -751,6 +767,10 @@ pub struct BodyLoads {
     pub gravity: Vector3<f64>,
     /// Force and moment at the centre of gravity (global).
     pub at_cg: Vec<RigidLoad>,
+    /// The fluid's nodal loads of the current structural step (grouping
+    /// exchange, Section 2.4): (force, moment about the node) per node,
+    /// global axes; empty when the body has no boundary particles.
+    pub fluid: Vec<(Vector3<f64>, Vector3<f64>)>,
 }
 
 /// A structure: rigid frame, elastic model, moorings, loads.
@@ -769,6 +789,8 @@ pub struct Body {
     /// Last step's external force and moment other than gravity (global).
     pub applied_force: Vector3<f64>,
     pub applied_moment: Vector3<f64>,
+    /// The body's boundary particles in the fluid (coupled cases).
+    pub boundary: Option<crate::coupling::Boundary>,
 }
 
 impl Body {

@@ -9,8 +9,8 @@ use std::path::{Path, PathBuf};
 
 mod bodies;
 pub use bodies::{
-    build_body, resolve_nodes, BeamSpec, BodyKind, BodySpec, Initial, LoadSpec, MooringSpec,
-    Motion, NodeRef, SolidSpec, SupportSpec,
+    build_body, resolve_nodes, BeamSpec, BodyKind, BodySpec, BoundarySpec, Initial, LoadSpec,
+    MooringSpec, Motion, NodeRef, SolidSpec, SupportSpec,
 };
 
 /// A case as written in its file. `Serialize` gives back the case as run.
@@ -34,6 +34,46 @@ pub struct Case {
     /// Structures: rigid bodies, beams, solids.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub bodies: Vec<BodySpec>,
+    /// Fluid-structure coupling (cases with fluid and bodies).
+    #[serde(default)]
+    pub coupling: CouplingSection,
+}
+
+/// `[coupling]`: the serial staggered scheme (Section 2.3).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CouplingSection {
+    /// Fluid steps per structural step (k of Eq. 23).
+    #[serde(default = "one")]
+    pub substeps: usize,
+    /// The boundary particle's pressure is carried from its centre to the
+    /// body's face, half a spacing out, with the hydrostatic increment
+    /// rho g . n dp / 2 (a particle stands for its cell); off: Eq. 24 with
+    /// the particle's own pressure.
+    #[serde(default = "yes_bool")]
+    pub face_pressure: bool,
+    /// Log a warning when the structure's speed grows by more than this
+    /// factor from one structural step to the next (added-mass
+    /// instability); 0 turns the check off.
+    #[serde(default = "growth_default")]
+    pub growth_warning: f64,
+}
+
+fn yes_bool() -> bool {
+    true
+}
+fn growth_default() -> f64 {
+    10.0
+}
+
+impl Default for CouplingSection {
+    fn default() -> Self {
+        CouplingSection {
+            substeps: 1,
+            face_pressure: true,
+            growth_warning: growth_default(),
+        }
+    }
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -584,15 +624,28 @@ impl Case {
                     "a case without [[fluid_blocks]] has no fluid: remove it, or add fluid".into(),
                 ));
             }
+            if let Some(k) = self.bodies.iter().position(|b| b.boundary.is_some()) {
+                return Err(err(
+                    &format!("bodies[{k}].boundary"),
+                    "boundary particles need fluid: add [[fluid_blocks]] and a [tank], or remove it"
+                        .into(),
+                ));
+            }
             return Ok(());
         }
-        if !self.bodies.is_empty() {
+        if self.coupling.substeps == 0 {
             return Err(err(
-                "bodies",
-                "bodies in fluid need the fluid-structure coupling, which this version does not have yet; \
-                 run structure-only cases (no [[fluid_blocks]]) or fluid-only cases"
-                    .into(),
+                "coupling.substeps",
+                "must be at least 1 (fluid steps per structural step)".into(),
             ));
+        }
+        if !self.bodies.is_empty() && s.dimension != 2 {
+            if let Some(k) = self.bodies.iter().position(|b| b.boundary.is_some()) {
+                return Err(err(
+                    &format!("bodies[{k}].boundary"),
+                    "boundary particles are generated in 2D only in this version".into(),
+                ));
+            }
         }
         let dp =
             match s.dp {

@@ -195,6 +195,26 @@ impl<const D: usize> Fluid<D> {
         }
     }
 
+    /// Current array index of the particle with stable id `id` (valid after
+    /// a neighbour search; ids are dense).
+    pub fn index_of(&self, id: u32) -> usize {
+        if self.have_list {
+            self.index_of_id[id as usize] as usize
+        } else {
+            self.particles
+                .id
+                .iter()
+                .position(|&i| i == id)
+                .expect("a particle id")
+        }
+    }
+
+    /// Forces a neighbour search before the next step (after particles were
+    /// added or removed).
+    pub fn invalidate(&mut self) {
+        self.have_list = false;
+    }
+
     fn left_domain(&self, index: usize) -> StepError {
         if !self.particles.pos[index].iter().all(|x| x.is_finite()) {
             return StepError::NonFinitePosition {

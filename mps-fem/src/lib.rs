@@ -27,6 +27,7 @@ pub mod bench;
 pub mod body;
 pub mod case;
 pub mod collision;
+pub mod coupling;
 pub mod fluid;
 pub mod frame;
 pub mod hexahedron;

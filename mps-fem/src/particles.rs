@@ -40,7 +40,14 @@ pub struct Particles<const D: usize> {
     pub free_surface: Vec<bool>,
     /// For a dummy: the id of the wall particle its pressure comes from.
     pub wall_ref: Vec<u32>,
+    /// The body (case order) a boundary particle belongs to; [`NO_BODY`]
+    /// for the fluid and the tank.
+    #[serde(default)]
+    pub body: Vec<u32>,
 }
+
+/// Marks a particle that belongs to no body (fluid, tank walls).
+pub const NO_BODY: u32 = u32::MAX;
 
 impl<const D: usize> Particles<D> {
     pub fn len(&self) -> usize {
@@ -59,6 +66,31 @@ impl<const D: usize> Particles<D> {
         self.pressure.push(0.0);
         self.free_surface.push(false);
         self.wall_ref.push(NO_WALL);
+        self.body.push(NO_BODY);
+    }
+
+    /// Keeps the particles with `keep[index]`, renumbering ids to the new
+    /// indices (ids must equal indices, as right after building a scene);
+    /// dummies whose wall particle goes lose their reference.
+    pub fn retain(&mut self, keep: &[bool]) {
+        assert!(self.id.iter().enumerate().all(|(k, &id)| id as usize == k));
+        let mut new_id = vec![NO_WALL; self.len()];
+        let mut order = Vec::new();
+        for (k, &kp) in keep.iter().enumerate() {
+            if kp {
+                new_id[k] = order.len() as u32;
+                order.push(k as u32);
+            }
+        }
+        self.permute(&order);
+        for (k, id) in self.id.iter_mut().enumerate() {
+            *id = k as u32;
+        }
+        for w in &mut self.wall_ref {
+            if *w != NO_WALL {
+                *w = new_id[*w as usize];
+            }
+        }
     }
 
     pub fn count(&self, kind: Kind) -> usize {
@@ -83,5 +115,6 @@ impl<const D: usize> Particles<D> {
         apply(&mut self.pressure, order);
         apply(&mut self.free_surface, order);
         apply(&mut self.wall_ref, order);
+        apply(&mut self.body, order);
     }
 }

@@ -92,6 +92,11 @@ fn summary_json<const D: usize>(
         "threads": opts.threads,
         "phase_wall_s": { "neighbours": t.neighbours, "ppe_assembly": t.ppe_assembly, "ppe_solve": t.ppe_solve, "rest": t.rest },
         "case": opts.case_path.display().to_string(),
+        "coupling": {
+            "substeps": sim.coupling.substeps,
+            "structural_steps": sim.coupling.structural_steps,
+            "added_mass_warnings": sim.coupling.warning_count,
+        },
     });
     serde_json::to_string_pretty(&v).unwrap() + "\n"
 }
@@ -312,6 +317,9 @@ pub fn run<const D: usize>(
                 break Outcome::Stopped(msg);
             }
         };
+        for w in std::mem::take(&mut sim.coupling.warnings) {
+            folder.log(&w)?;
+        }
         if !rep.ppe.converged && !warned_ppe {
             warned_ppe = true;
             folder.log(&format!(

@@ -5,6 +5,7 @@
 
 use crate::body::Body;
 use crate::case::{build_body, Case, CaseError};
+use crate::coupling::{self, Coupling};
 use crate::fluid::{Fluid, FluidParams, StepError, StepReport};
 use crate::particles::Kind;
 use crate::pressure::SolveReport;
@@ -58,6 +59,14 @@ pub struct Simulation<const D: usize> {
     pub counters: Counters,
     /// Free-fall speed estimate sqrt(2 g H) + initial speed (m/s).
     pub speed_estimate: f64,
+    /// The serial staggered scheme's state (cases with fluid and bodies).
+    pub coupling: Coupling,
+}
+
+fn coupling_gravity<const D: usize>(g: &Vector<D>) -> nalgebra::Vector3<f64> {
+    let mut o = nalgebra::Vector3::zeros();
+    o.as_mut_slice()[..D].copy_from_slice(g.as_slice());
+    o
 }
 
 fn vec_of<const D: usize>(v: &[f64]) -> Vector<D> {
@@ -85,6 +94,12 @@ impl<const D: usize> Simulation<D> {
             .enumerate()
             .map(|(k, b)| build_body(b, k, D, g3, dt, path))
             .collect::<Result<Vec<_>, _>>()?;
+        let mut fluid = fluid;
+        let mut bodies = bodies;
+        if let Some(f) = &mut fluid {
+            coupling::attach(f, &mut bodies, &case.bodies, case.dp(), path)?;
+        }
+        let cp = &case.coupling;
         Ok(Simulation {
             fluid,
             bodies,
@@ -105,6 +120,7 @@ impl<const D: usize> Simulation<D> {
                 .collect(),
             counters: Counters::default(),
             speed_estimate,
+            coupling: Coupling::new(cp.substeps, cp.face_pressure, cp.growth_warning),
         })
     }
 
@@ -230,10 +246,14 @@ impl<const D: usize> Simulation<D> {
                 surface_particles: 0,
             },
         };
-        for b in &mut self.bodies {
-            let zero = nalgebra::Vector3::zeros();
-            b.step(self.time, dt, (zero, zero))
-                .map_err(|e| StepError::Structure(e.to_string()))?;
+        if self.fluid.is_some() && !self.bodies.is_empty() {
+            self.coupled_structures(dt)?;
+        } else {
+            for b in &mut self.bodies {
+                let zero = nalgebra::Vector3::zeros();
+                b.step(self.time, dt, (zero, zero))
+                    .map_err(|e| StepError::Structure(e.to_string()))?;
+            }
         }
         self.time += dt;
         self.step += 1;
@@ -254,6 +274,59 @@ impl<const D: usize> Simulation<D> {
             self.dt = (courant * l0 / u).min(dt_max).min(1.2 * self.dt);
         }
         Ok(rep)
+    }
+
+    /// The structural side of the serial staggered scheme (Fig. 3), after
+    /// a fluid step of length `dt` from `self.time`: the wall pressures are
+    /// summed; every k-th fluid step (and at the end) the structures take
+    /// one step over the k fluid steps under the averaged pressures (Eqs.
+    /// 23-24) and their boundary particles move.
+    fn coupled_structures(&mut self, dt: f64) -> Result<(), StepError> {
+        let fluid = self.fluid.as_mut().expect("a coupled case has fluid");
+        coupling::accumulate(fluid, &mut self.bodies);
+        let c = &mut self.coupling;
+        c.count += 1;
+        c.elapsed += dt;
+        let end = self.time + dt >= self.end_time - 1e-9 * dt;
+        if c.count < c.substeps && !end {
+            return Ok(());
+        }
+        let dts = c.elapsed;
+        let t0 = self.time + dt - dts;
+        c.count = 0;
+        c.elapsed = 0.0;
+        c.structural_steps += 1;
+        let dim = D;
+        let dp = fluid.params.l0;
+        let rho = fluid.params.density;
+        let g = coupling_gravity(&fluid.params.gravity);
+        for b in &mut self.bodies {
+            let external = coupling::fluid_loads(b, dim, dp, rho, g, c.face_pressure);
+            let before = b.boundary.as_ref().map_or(0.0, |bd| bd.max_speed);
+            b.step(t0, dts, external)
+                .map_err(|e| StepError::Structure(e.to_string()))?;
+            let after = coupling::move_boundary(fluid, b, dts);
+            // Added-mass instability: the structure's speed jumping by a
+            // large factor from one structural step to the next.
+            let floor = 1e-3 * dp / dts;
+            if c.growth_warning > 0.0
+                && after > floor
+                && after > c.growth_warning * before.max(floor)
+            {
+                c.warning_count += 1;
+                if c.warnings.len() < 20 {
+                    c.warnings.push(format!(
+                        "warning: t = {:.6} s: body `{}`: boundary speed grew from {before:.3e} to {after:.3e} m/s \
+                         in one structural step (factor > {}): a possible added-mass instability of the \
+                         weak coupling; try a smaller dt or a heavier structure",
+                        t0 + dts,
+                        b.name,
+                        c.growth_warning
+                    ));
+                }
+            }
+        }
+        Ok(())
     }
 
     pub fn mean_ppe_iterations(&self) -> f64 {

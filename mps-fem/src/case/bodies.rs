@@ -208,6 +208,21 @@ pub struct BodySpec {
     /// Nodes written to nodes.csv, by name (`mps-fem run --all-nodes` for all).
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub output_nodes: BTreeMap<String, NodeRef>,
+    /// The body's boundary particles in the fluid (2D): a beam's rectangle
+    /// of its length and `thickness`, a rigid body's rectangle of `size`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub boundary: Option<BoundarySpec>,
+}
+
+/// `boundary = { thickness = T }` (beams) or `boundary = { size = [w, h] }`
+/// (rigid bodies, centred on the cg, body axes).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoundarySpec {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub thickness: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub size: Option<Vec<f64>>,
 }
 
 fn yes() -> bool {
@@ -625,6 +640,7 @@ pub fn build_body(
         output_nodes,
         applied_force: Vector3::zeros(),
         applied_moment: Vector3::zeros(),
+        boundary: None,
     })
 }
 
