@@ -57,6 +57,15 @@ pub struct CouplingSection {
     /// instability); 0 turns the check off.
     #[serde(default = "growth_default")]
     pub growth_warning: f64,
+    /// Under-relaxation omega of the fluid loads, 0 < omega <= 1 (1: none):
+    /// F = F_prev + omega (F_new - F_prev), the remedy for the added-mass
+    /// instability of a light structure.
+    #[serde(default = "one_f64")]
+    pub relaxation: f64,
+}
+
+fn one_f64() -> f64 {
+    1.0
 }
 
 fn yes_bool() -> bool {
@@ -72,6 +81,7 @@ impl Default for CouplingSection {
             substeps: 1,
             face_pressure: true,
             growth_warning: growth_default(),
+            relaxation: 1.0,
         }
     }
 }
@@ -632,6 +642,13 @@ impl Case {
                 ));
             }
             return Ok(());
+        }
+        let w = self.coupling.relaxation;
+        if !(w > 0.0 && w <= 1.0) {
+            return Err(err(
+                "coupling.relaxation",
+                format!("must lie in (0, 1] (got {w}); 1 is no relaxation"),
+            ));
         }
         if self.coupling.substeps == 0 {
             return Err(err(

@@ -54,8 +54,16 @@ pub struct Boundary {
     /// Largest boundary-particle speed after the last structural step.
     pub max_speed: f64,
     /// Mean wall pressure (Pa) of the last structural step, over the wall
-    /// particles with p > 0 facing the fluid.
+    /// particles with p > 0.
     pub mean_pressure: f64,
+    /// The loads handed to the structure at the last structural step
+    /// (after relaxation): total about the cg and per node.
+    #[allow(clippy::type_complexity)]
+    pub used: Option<(
+        Vector3<f64>,
+        Vector3<f64>,
+        Vec<(Vector3<f64>, Vector3<f64>)>,
+    )>,
 }
 
 /// The coupling state of a simulation.
@@ -65,6 +73,8 @@ pub struct Coupling {
     pub substeps: usize,
     pub face_pressure: bool,
     pub growth_warning: f64,
+    /// Under-relaxation of the fluid loads, 1 = none (see [`fluid_loads`]).
+    pub relaxation: f64,
     /// Fluid steps and time since the last structural step.
     pub count: usize,
     pub elapsed: f64,
@@ -75,11 +85,12 @@ pub struct Coupling {
 }
 
 impl Coupling {
-    pub fn new(substeps: usize, face_pressure: bool, growth_warning: f64) -> Self {
+    pub fn new(substeps: usize, face_pressure: bool, growth_warning: f64, relaxation: f64) -> Self {
         Coupling {
             substeps: substeps.max(1),
             face_pressure,
             growth_warning,
+            relaxation,
             count: 0,
             elapsed: 0.0,
             structural_steps: 0,
@@ -326,6 +337,7 @@ pub fn attach<const D: usize>(
             moment: Vector3::zeros(),
             max_speed: 0.0,
             mean_pressure: 0.0,
+            used: None,
         });
     }
     debug_assert!(p.body.len() == p.len() && p.body.iter().all(|&b| b == NO_BODY || b < 1 << 20));
@@ -376,6 +388,11 @@ fn placement(
 /// the cg. Returns the external force and moment to hand to `Body::step`
 /// (the total for a rigid body; zero for an elastic one, whose nodal loads
 /// reach its frame through `applied_resultant`). Resets the sums.
+///
+/// `relaxation` omega < 1 under-relaxes the loads against the previous
+/// step's, F = F_prev + omega (F_new - F_prev): a remedy for the added-mass
+/// instability of the weak coupling (a light structure in much fluid),
+/// at the price of a lag of about dt_s / omega in the loads.
 pub fn fluid_loads(
     body: &mut Body,
     dim: usize,
@@ -383,6 +400,7 @@ pub fn fluid_loads(
     density: f64,
     gravity: Vector3<f64>,
     face_pressure: bool,
+    relaxation: f64,
 ) -> (Vector3<f64>, Vector3<f64>) {
     let zero = (Vector3::zeros(), Vector3::zeros());
     let Some(bd) = &body.boundary else {
@@ -424,6 +442,16 @@ pub fn fluid_loads(
     for bp in &mut bd.particles {
         bp.pressure_sum = 0.0;
     }
+    if let Some((pf, pm, pn)) = &bd.used {
+        let w = relaxation;
+        ft = pf + w * (ft - pf);
+        mt = pm + w * (mt - pm);
+        for (n, p) in nodal.iter_mut().zip(pn) {
+            n.0 = p.0 + w * (n.0 - p.0);
+            n.1 = p.1 + w * (n.1 - p.1);
+        }
+    }
+    bd.used = Some((ft, mt, nodal.clone()));
     if body.elastic.is_some() {
         body.loads.fluid = nodal;
         zero

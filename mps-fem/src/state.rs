@@ -120,7 +120,12 @@ impl<const D: usize> Simulation<D> {
                 .collect(),
             counters: Counters::default(),
             speed_estimate,
-            coupling: Coupling::new(cp.substeps, cp.face_pressure, cp.growth_warning),
+            coupling: Coupling::new(
+                cp.substeps,
+                cp.face_pressure,
+                cp.growth_warning,
+                cp.relaxation,
+            ),
         })
     }
 
@@ -301,7 +306,7 @@ impl<const D: usize> Simulation<D> {
         let rho = fluid.params.density;
         let g = coupling_gravity(&fluid.params.gravity);
         for b in &mut self.bodies {
-            let external = coupling::fluid_loads(b, dim, dp, rho, g, c.face_pressure);
+            let external = coupling::fluid_loads(b, dim, dp, rho, g, c.face_pressure, c.relaxation);
             let before = b.boundary.as_ref().map_or(0.0, |bd| bd.max_speed);
             b.step(t0, dts, external)
                 .map_err(|e| StepError::Structure(e.to_string()))?;
