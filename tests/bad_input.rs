@@ -276,15 +276,25 @@ fn a_structure_without_supports_is_refused_as_singular() {
 }
 
 #[test]
-fn bodies_with_fluid_are_refused_until_the_coupling_exists() {
-    let text = format!(
-        "{GOOD}\n{}",
-        BEAM.split("[[bodies]]")
-            .nth(1)
-            .map(|b| format!("[[bodies]]{b}"))
-            .unwrap()
+fn a_boundary_without_fluid_is_refused() {
+    refused(
+        &BEAM.replacen(
+            "[[bodies]]\n",
+            "[[bodies]]\nboundary = { thickness = 0.1 }\n",
+            1,
+        ),
+        "bodies[0].boundary",
+        "need fluid",
     );
-    refused(&text, "bodies", "coupling");
+}
+
+#[test]
+fn a_coupling_relaxation_out_of_range_is_refused() {
+    refused(
+        &format!("{GOOD}\n[coupling]\nrelaxation = 0.0\n"),
+        "coupling.relaxation",
+        "(0, 1]",
+    );
 }
 
 #[test]
