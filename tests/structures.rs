@@ -111,6 +111,23 @@ fn period(t: &[f64], y: &[f64]) -> f64 {
     (ups[ups.len() - 1] - ups[0]) / (ups.len() - 1) as f64
 }
 
+/// Puts body 0 of `s` at rest in the analytic mode shape (amplitude 1e-4 m)
+/// with the consistent initial acceleration.
+fn start_in_mode(s: &mut Simulation<2>, clamped_clamped: bool, beta_l: f64) {
+    let b = &mut s.bodies[0];
+    let frame = mps_fem::body::FrameState::of(&b.rigid);
+    let loads = b.loads.clone();
+    let e = b.elastic.as_mut().unwrap();
+    let mut full = vec![0.0; e.n_dofs()];
+    for i in 0..=20 {
+        let (phi, dphi) = mode_shape(clamped_clamped, beta_l, 1.0, i as f64 / 20.0);
+        full[3 * i + 1] = 1e-4 * phi;
+        full[3 * i + 2] = 1e-4 * dphi;
+    }
+    e.newmark.u = e.free.iter().map(|&d| full[d]).collect();
+    e.initialise(&frame, &loads).unwrap();
+}
+
 /// Starts body 0 in mode n (analytic shape), runs `periods` periods free,
 /// and returns the measured frequency (Hz) at node `probe`.
 fn measured_frequency(case: &str, clamped_clamped: bool, beta_l: f64, probe: usize) -> (f64, f64) {
@@ -123,21 +140,7 @@ fn measured_frequency(case: &str, clamped_clamped: bool, beta_l: f64, probe: usi
         c.bodies[0].loads.clear();
         c.bodies[0].initial = mps_fem::case::Initial::Rest;
     });
-    {
-        let b = &mut s.bodies[0];
-        let frame = mps_fem::body::FrameState::of(&b.rigid);
-        let loads = b.loads.clone();
-        let e = b.elastic.as_mut().unwrap();
-        let mut full = vec![0.0; e.n_dofs()];
-        for i in 0..=20 {
-            let x = i as f64 * l / 20.0;
-            let (phi, dphi) = mode_shape(clamped_clamped, beta_l, l, x);
-            full[3 * i + 1] = 1e-4 * phi;
-            full[3 * i + 2] = 1e-4 * dphi;
-        }
-        e.newmark.u = e.free.iter().map(|&d| full[d]).collect();
-        e.initialise(&frame, &loads).unwrap();
-    }
+    start_in_mode(&mut s, clamped_clamped, beta_l);
     let (mut t, mut y) = (vec![0.0], vec![u_of(&s.bodies[0], 3 * probe + 1)]);
     while !s.finished() {
         s.advance().unwrap();
@@ -219,20 +222,7 @@ fn rayleigh_damping_gives_the_predicted_decay_ratio() {
             c.bodies[0].initial = mps_fem::case::Initial::Rest;
             c.simulation.dt = Some(2.0 * PI / omega / 200.0);
         });
-        {
-            let b = &mut s.bodies[0];
-            let frame = mps_fem::body::FrameState::of(&b.rigid);
-            let loads = b.loads.clone();
-            let e = b.elastic.as_mut().unwrap();
-            let mut full = vec![0.0; e.n_dofs()];
-            for i in 0..=20 {
-                let (phi, dphi) = mode_shape(false, 1.875104069, 1.0, i as f64 / 20.0);
-                full[3 * i + 1] = 1e-4 * phi;
-                full[3 * i + 2] = 1e-4 * dphi;
-            }
-            e.newmark.u = e.free.iter().map(|&d| full[d]).collect();
-            e.initialise(&frame, &loads).unwrap();
-        }
+        start_in_mode(&mut s, false, 1.875104069);
         // Successive positive peaks of the tip.
         let mut y = vec![u_of(&s.bodies[0], 61)];
         while !s.finished() {

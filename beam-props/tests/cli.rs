@@ -1,33 +1,9 @@
 //! beam-props on particle sets: a box gives b h and b h^3 / 12 and the
 //! exact mass (issue 4); a draft sets the density; bad input exits 2.
 
-use mps_fem::particle_set::{kind, ParticleSet};
+use mps_fem::sections::lattice_box;
 use std::path::Path;
 use std::process::Command;
-
-fn box_set(l: f64, b: f64, h: f64, dp: f64) -> ParticleSet {
-    let mut s = ParticleSet::new(dp);
-    let n = |a: f64| (a / dp).round() as usize;
-    for i in 0..n(l) {
-        for j in 0..n(b) {
-            for k in 0..n(h) {
-                let p = [
-                    (i as f64 + 0.5) * dp,
-                    (j as f64 + 0.5) * dp - b / 2.0,
-                    (k as f64 + 0.5) * dp,
-                ];
-                let shell = j == 0 || k == 0 || j + 1 == n(b) || k + 1 == n(h);
-                s.push(
-                    p,
-                    if shell { kind::WALL } else { kind::INTERIOR },
-                    [0.0; 3],
-                    0,
-                );
-            }
-        }
-    }
-    s
-}
 
 fn beam_props(args: &[&str], dir: &Path) -> (i32, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_beam-props"))
@@ -54,7 +30,7 @@ fn rows(csv: &str) -> Vec<Vec<f64>> {
 fn a_box_of_particles_gives_its_section_and_mass() {
     let dir = tempfile::tempdir().unwrap();
     let (l, b, h, dp) = (1.2, 0.3, 0.1, 0.01);
-    box_set(l, b, h, dp)
+    lattice_box(l, b, h, dp)
         .write_path(dir.path().join("box.vtu"), false)
         .unwrap();
     let (code, out, err) = beam_props(
@@ -84,7 +60,7 @@ fn a_box_of_particles_gives_its_section_and_mass() {
 fn a_draft_sets_the_density_and_pipes_from_stdin() {
     let dir = tempfile::tempdir().unwrap();
     let (l, b, h, dp) = (1.0, 0.2, 0.2, 0.02);
-    box_set(l, b, h, dp)
+    lattice_box(l, b, h, dp)
         .write_path(dir.path().join("box.vtu"), true)
         .unwrap();
     let out = Command::new("sh")
@@ -112,7 +88,7 @@ fn a_draft_sets_the_density_and_pipes_from_stdin() {
 fn bad_input_exits_2_naming_the_problem() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("junk.vtu"), "<VTKFile>not a particle set").unwrap();
-    box_set(0.5, 0.1, 0.1, 0.05)
+    lattice_box(0.5, 0.1, 0.1, 0.05)
         .write_path(dir.path().join("shell.vtu"), false)
         .unwrap();
     for (args, what) in [

@@ -179,14 +179,18 @@ pub fn read(path: &Path) -> std::io::Result<Frame> {
 
 /// The whole frames of a run folder, in frame order (temporary files skipped).
 pub fn list(run_dir: &Path) -> std::io::Result<Vec<(u64, PathBuf)>> {
-    let dir = run_dir.join("frames");
+    list_named(run_dir, "frame_", ".bin")
+}
+
+/// Files `frames/PREFIX<k>SUFFIX` of a run folder, in order of k.
+fn list_named(run_dir: &Path, prefix: &str, suffix: &str) -> std::io::Result<Vec<(u64, PathBuf)>> {
     let mut out = Vec::new();
-    for e in std::fs::read_dir(&dir)? {
+    for e in std::fs::read_dir(run_dir.join("frames"))? {
         let e = e?;
         let name = e.file_name().to_string_lossy().into_owned();
         if let Some(k) = name
-            .strip_prefix("frame_")
-            .and_then(|r| r.strip_suffix(".bin"))
+            .strip_prefix(prefix)
+            .and_then(|r| r.strip_suffix(suffix))
         {
             if let Ok(k) = k.parse::<u64>() {
                 out.push((k, e.path()));
@@ -247,19 +251,5 @@ pub fn read_structures(path: &Path) -> std::io::Result<StructureFrame> {
 
 /// The structure frames of a run folder, in frame order.
 pub fn list_structures(run_dir: &Path) -> std::io::Result<Vec<(u64, PathBuf)>> {
-    let mut out = Vec::new();
-    for e in std::fs::read_dir(run_dir.join("frames"))? {
-        let e = e?;
-        let name = e.file_name().to_string_lossy().into_owned();
-        if let Some(k) = name
-            .strip_prefix("structure_")
-            .and_then(|r| r.strip_suffix(".json"))
-        {
-            if let Ok(k) = k.parse::<u64>() {
-                out.push((k, e.path()));
-            }
-        }
-    }
-    out.sort();
-    Ok(out)
+    list_named(run_dir, "structure_", ".json")
 }

@@ -267,34 +267,36 @@ pub fn table_csv(
     s
 }
 
+/// A lattice-filled box: length l along x from 0, breadth b along y
+/// centred on 0, height h along z from 0; the outer cells wall, the rest
+/// interior (a known body for tests and examples).
+pub fn lattice_box(l: f64, b: f64, h: f64, dp: f64) -> ParticleSet {
+    let mut s = ParticleSet::new(dp);
+    let n = |a: f64| (a / dp).round() as usize;
+    for i in 0..n(l) {
+        for j in 0..n(b) {
+            for k in 0..n(h) {
+                let p = [
+                    (i as f64 + 0.5) * dp,
+                    (j as f64 + 0.5) * dp - b / 2.0,
+                    (k as f64 + 0.5) * dp,
+                ];
+                let shell = j == 0 || k == 0 || j + 1 == n(b) || k + 1 == n(h);
+                s.push(
+                    p,
+                    if shell { kind::WALL } else { kind::INTERIOR },
+                    [0.0; 3],
+                    0,
+                );
+            }
+        }
+    }
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// A lattice-filled box b x h (y x z), length l along x.
-    fn box_set(l: f64, b: f64, h: f64, dp: f64) -> ParticleSet {
-        let mut s = ParticleSet::new(dp);
-        let n = |a: f64| (a / dp).round() as usize;
-        for i in 0..n(l) {
-            for j in 0..n(b) {
-                for k in 0..n(h) {
-                    let p = [
-                        (i as f64 + 0.5) * dp,
-                        (j as f64 + 0.5) * dp - b / 2.0,
-                        (k as f64 + 0.5) * dp,
-                    ];
-                    let edge = j == 0 || k == 0 || j + 1 == n(b) || k + 1 == n(h);
-                    s.push(
-                        p,
-                        if edge { kind::WALL } else { kind::INTERIOR },
-                        [0.0; 3],
-                        0,
-                    );
-                }
-            }
-        }
-        s
-    }
 
     fn opts(nodes: usize, density: Density) -> SectionOptions {
         SectionOptions {
@@ -309,7 +311,7 @@ mod tests {
     #[test]
     fn a_box_gives_b_h_and_b_h3_over_12_and_the_exact_mass() {
         let (l, b, h, dp) = (2.0, 0.4, 0.2, 0.02);
-        let set = box_set(l, b, h, dp);
+        let set = lattice_box(l, b, h, dp);
         let (sec, t) = beam_sections(&set, &opts(11, Density::Given(500.0))).unwrap();
         assert_eq!(sec.len(), 11);
         assert!((t.length - l).abs() < 1e-12);
@@ -334,7 +336,7 @@ mod tests {
     #[test]
     fn a_draft_sets_the_density_so_the_box_floats_there() {
         let (l, b, h, dp) = (1.0, 0.4, 0.2, 0.02);
-        let set = box_set(l, b, h, dp);
+        let set = lattice_box(l, b, h, dp);
         let (_, t) = beam_sections(
             &set,
             &opts(
@@ -375,7 +377,7 @@ mod tests {
 
     #[test]
     fn bad_options_are_refused() {
-        let set = box_set(1.0, 0.2, 0.2, 0.05);
+        let set = lattice_box(1.0, 0.2, 0.2, 0.05);
         for (o, what) in [
             (opts(1, Density::Given(1.0)), "2 nodes"),
             (opts(100, Density::Given(1.0)), "thinner than dp"),
