@@ -83,20 +83,22 @@ fn floating_box_stays_at_its_archimedes_draft() {
         worst = worst.max((draft - d0).abs() / h);
     }
     // ISSUE 5 TARGET MISSED: the target is 2 % of h on the draft. Measured
-    // at dp = 0.01 (relaxation 0.1): the still-water level stays within
-    // 1.2 mm of 0.3 m but the box rises to 4.4 mm above its equilibrium
-    // (draft error up to 5.5 % of h, about -3 % on average over 0.3-1.5 s):
-    // the buoyancy on the box's bottom wall particles runs 5-10 % high
-    // after 0.3 s (a fixed box shows it too). Kept as a measured regression
-    // guard, not as a pass of the issue's tolerance:
+    // at dp = 0.01 (relaxation 0.1, Eq. 24 with the wall particles' own
+    // pressure): the still-water level stays within 1.5 mm of 0.3 m, the
+    // box heaves about its equilibrium by up to 4 mm (draft error up to
+    // 4.7 % of h, +1.7 % on average). At dp = 0.005 the mean error is
+    // 0.6 % and the largest 2.1 %: the error falls with dp. With
+    // `face_pressure = true` it is 5.5 % / 1.6 % at dp = 0.01 and 3.4 % /
+    // 1.3 % at 0.005. Kept as a measured regression guard, not as a pass
+    // of the issue's tolerance:
     assert!(
         worst < 0.06,
-        "draft off by {:.2} % of h (measured 5.5 %, target 2 %)",
+        "draft off by {:.2} % of h (measured 4.7 %, target 2 %)",
         100.0 * worst
     );
     assert!(
         heave / h < 0.05,
-        "heave {:.2} % of h (measured 4.4 %)",
+        "heave {:.2} % of h (measured 4.0 %)",
         100.0 * heave / h
     );
     assert!(roll < 0.05, "roll {roll} rad");

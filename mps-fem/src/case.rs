@@ -46,11 +46,11 @@ pub struct CouplingSection {
     /// Fluid steps per structural step (k of Eq. 23).
     #[serde(default = "one")]
     pub substeps: usize,
-    /// The boundary particle's pressure is carried from its centre to the
-    /// body's face, half a spacing out, with the hydrostatic increment
-    /// rho g . n dp / 2 (a particle stands for its cell); off: Eq. 24 with
-    /// the particle's own pressure.
-    #[serde(default = "yes_bool")]
+    /// Off (default): Eq. 24 with the wall particle's own pressure. On: the
+    /// pressure is carried from the particle's centre to the body's face,
+    /// half a spacing out, with the hydrostatic increment rho g . n dp / 2.
+    /// The floating box at rest converges better with it off (README).
+    #[serde(default)]
     pub face_pressure: bool,
     /// Log a warning when the structure's speed grows by more than this
     /// factor from one structural step to the next (added-mass
@@ -68,9 +68,6 @@ fn one_f64() -> f64 {
     1.0
 }
 
-fn yes_bool() -> bool {
-    true
-}
 fn growth_default() -> f64 {
     10.0
 }
@@ -79,7 +76,7 @@ impl Default for CouplingSection {
     fn default() -> Self {
         CouplingSection {
             substeps: 1,
-            face_pressure: true,
+            face_pressure: false,
             growth_warning: growth_default(),
             relaxation: 1.0,
         }
