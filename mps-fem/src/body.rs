@@ -462,12 +462,14 @@ impl Elastic {
         }
         let mean_axis = (constraints == Constraints::MeanAxis).then(|| {
             // u_rigid = Phi (Phi' M Phi)^-1 Phi' M u
-            let mphi = DMatrix::from_fn(n, nm, |i, j| {
-                let col: Vec<f64> = (0..n).map(|r| phi[(r, j)]).collect();
+            // M Phi, one product per mode.
+            let mut mphi = DMatrix::zeros(n, nm);
+            for j in 0..nm {
+                let col: Vec<f64> = phi.column(j).iter().copied().collect();
                 let mut out = vec![0.0; n];
                 m_full.mul_vec(&col, &mut out);
-                out[i]
-            });
+                mphi.column_mut(j).copy_from_slice(&out);
+            }
             let g = phi.transpose() * &mphi;
             let ginv = g.try_inverse().unwrap_or_else(|| DMatrix::identity(nm, nm));
             (phi.clone(), mphi * ginv.transpose())
@@ -837,17 +839,18 @@ impl Body {
         dt: f64,
         external: (Vector3<f64>, Vector3<f64>),
     ) -> Result<(), BodyError> {
-        let (_, (fa, ma)) = self.resultant(&self.rigid, t, external);
-        self.applied_force = fa;
-        self.applied_moment = ma;
         let mut rigid = self.rigid.clone();
-        let mut calls = 0;
+        let mut applied = None;
         rigid.step_with(dt, |r| {
-            // First call: the state at t; second: at t + dt.
-            let tt = if calls == 0 { t } else { t + dt };
-            calls += 1;
-            self.resultant(r, tt, external).0
+            // First call: the state at t (whose applied loads are reported);
+            // second: at t + dt.
+            let (total, app) =
+                self.resultant(r, if applied.is_none() { t } else { t + dt }, external);
+            applied.get_or_insert(app);
+            total
         });
+        (self.applied_force, self.applied_moment) =
+            applied.unwrap_or_else(|| self.resultant(&self.rigid, t, external).1);
         self.rigid = rigid;
         let frame = FrameState::of(&self.rigid);
         if let Some(e) = &mut self.elastic {

@@ -29,6 +29,24 @@ pub struct Frame {
     pub pressure: Vec<f64>,
 }
 
+/// The whole of a file, or of stdin for `-`, with the name messages use
+/// (`<stdin>` for `-`).
+pub fn read_input(path: &Path) -> Result<(String, Vec<u8>), String> {
+    let shown = if path.as_os_str() == "-" {
+        "<stdin>".to_string()
+    } else {
+        path.display().to_string()
+    };
+    let mut bytes = Vec::new();
+    let got = if path.as_os_str() == "-" {
+        std::io::stdin().lock().read_to_end(&mut bytes).map(|_| ())
+    } else {
+        std::fs::File::open(path).and_then(|mut f| f.read_to_end(&mut bytes).map(|_| ()))
+    };
+    got.map_err(|e| format!("{shown}: cannot read: {e}"))?;
+    Ok((shown, bytes))
+}
+
 /// The file name of frame k.
 pub fn file_name(k: u64) -> String {
     format!("frame_{k:06}.bin")

@@ -22,7 +22,7 @@
 
 use crate::vtk::base64;
 use std::fmt::Write as _;
-use std::io::{Read, Write as _};
+use std::io::Write as _;
 use std::path::Path;
 
 /// The version this module writes and reads.
@@ -208,18 +208,7 @@ impl ParticleSet {
     /// start with the file's name.
     pub fn read_path<P: AsRef<Path>>(path: P) -> Result<ParticleSet, String> {
         let path = path.as_ref();
-        let shown = if path.as_os_str() == "-" {
-            "<stdin>".to_string()
-        } else {
-            path.display().to_string()
-        };
-        let mut bytes = Vec::new();
-        let got = if path.as_os_str() == "-" {
-            std::io::stdin().lock().read_to_end(&mut bytes).map(|_| ())
-        } else {
-            std::fs::File::open(path).and_then(|mut f| f.read_to_end(&mut bytes).map(|_| ()))
-        };
-        got.map_err(|e| format!("{shown}: cannot read: {e}"))?;
+        let (shown, bytes) = crate::frame::read_input(path)?;
         let text = std::str::from_utf8(&bytes).map_err(|e| {
             format!(
                 "{shown}: not a particle set: not UTF-8 text (a .vtu is XML) at byte {}",

@@ -30,7 +30,6 @@
 //! `outward`: hulls have none.
 
 use std::collections::HashMap;
-use std::io::Read;
 use std::path::Path;
 
 /// A triangle mesh (m).
@@ -101,14 +100,7 @@ const AXES: [&str; 3] = ["x", "y", "z"];
 
 /// Reads an STL file, or stdin for `-`. Messages start with the file name.
 pub fn read_path(path: &Path) -> Result<Loaded, String> {
-    let shown = display_name(path);
-    let mut bytes = Vec::new();
-    let got = if path.as_os_str() == "-" {
-        std::io::stdin().lock().read_to_end(&mut bytes).map(|_| ())
-    } else {
-        std::fs::File::open(path).and_then(|mut f| f.read_to_end(&mut bytes).map(|_| ()))
-    };
-    got.map_err(|e| format!("{shown}: cannot read: {e}"))?;
+    let (shown, bytes) = crate::frame::read_input(path)?;
     parse(&bytes).map_err(|e| format!("{shown}: {e}"))
 }
 
