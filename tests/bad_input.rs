@@ -305,3 +305,36 @@ fn an_unknown_constraint_is_refused_with_the_ones_allowed() {
         "pinned-ends",
     );
 }
+
+/// A rigid box floating in GOOD's water, with boundary particles.
+fn floating(extra_body: &str, extra_coupling: &str) -> String {
+    format!(
+        "{GOOD}\n[coupling]\n{extra_coupling}\n[[bodies]]\nname = \"box\"\nkind = \"rigid\"\nposition = [0.25, 0.3]\n\
+         mass = 5.0\ninertia = [0.02]\nboundary = {{ size = [0.2, 0.1] }}\n{extra_body}\n"
+    )
+}
+
+#[test]
+fn a_pressure_probe_off_the_body_is_refused_naming_it() {
+    refused(
+        &floating("pressure_probes = { keel = [0.0, -0.2] }", ""),
+        "bodies[0].pressure_probes.keel",
+        "wetted surface",
+    );
+}
+
+#[test]
+fn a_pressure_probe_named_like_another_probe_is_refused() {
+    let text = floating("pressure_probes = { keel = [0.0, -0.05] }", "")
+        + "\n[[probes]]\nname = \"keel\"\npoint = [0.1, 0.1]\n";
+    refused(&text, "pressure_probes.keel", "two probes");
+}
+
+#[test]
+fn sub_iterations_with_substeps_are_refused() {
+    refused(
+        &floating("", "iterations = 10\nsubsteps = 2"),
+        "coupling.iterations",
+        "substeps = 1",
+    );
+}

@@ -107,3 +107,51 @@ pub fn interp(series: &[(f64, f64)], x: f64) -> Option<f64> {
             a.1 + (b.1 - a.1) * (x - a.0) / (b.0 - a.0)
         })
 }
+
+/// One column of a run folder's probes.csv as (t, value).
+pub fn probe_series(dir: &Path, name: &str) -> Vec<(f64, f64)> {
+    let text = std::fs::read_to_string(dir.join("probes.csv")).unwrap();
+    let mut lines = text.lines();
+    let k = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .position(|c| c == name)
+        .unwrap_or_else(|| panic!("no probe `{name}` in probes.csv"));
+    lines
+        .map(|l| {
+            let c: Vec<f64> = l.split(',').map(|s| s.parse().unwrap()).collect();
+            (c[0], c[k])
+        })
+        .collect()
+}
+
+/// One named node's displacement component (0: ux, 1: uy, ...) from a
+/// run folder's nodes.csv as (t, value).
+pub fn node_series(dir: &Path, node: &str, component: usize) -> Vec<(f64, f64)> {
+    let text = std::fs::read_to_string(dir.join("nodes.csv")).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .filter(|c| c[2] == node)
+        .map(|c| (c[0].parse().unwrap(), c[3 + component].parse().unwrap()))
+        .collect()
+}
+
+/// The largest value of a series averaged over a centred window of
+/// `window` seconds, over t in [t0, t1]: (value, time).
+pub fn windowed_peak(series: &[(f64, f64)], window: f64, t0: f64, t1: f64) -> (f64, f64) {
+    let mut best = (f64::MIN, 0.0);
+    for &(t, _) in series.iter().filter(|p| p.0 >= t0 && p.0 <= t1) {
+        let inside: Vec<f64> = series
+            .iter()
+            .filter(|p| (p.0 - t).abs() <= 0.5 * window + 1e-12)
+            .map(|p| p.1)
+            .collect();
+        let mean = inside.iter().sum::<f64>() / inside.len() as f64;
+        if mean > best.0 {
+            best = (mean, t);
+        }
+    }
+    best
+}

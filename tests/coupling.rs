@@ -154,3 +154,42 @@ fn hydrostatic_plate_deflects_as_the_clamped_plate_formula() {
     );
     assert!(perr < 0.03, "pressure error {:.2} %", 100.0 * perr);
 }
+
+/// A body's pressure probe reads its wall particles: the keel probe of a
+/// box floating at its Archimedes draft d = 0.05 m reads rho g d. The
+/// tolerance, 5 %, is the hydrostatic case's (issue 2: 3 % on the fluid
+/// pressure) plus the box's heave about its draft (about 2 % of d here).
+#[test]
+fn a_body_pressure_probe_reads_the_hydrostatic_pressure_at_the_keel() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = repo().join("cases/floating-rest.toml");
+    let outcome = run_case(&case, dir.path(), |c| {
+        c.simulation.end_time = 0.5;
+        c.bodies[0]
+            .pressure_probes
+            .insert("keel".into(), vec![0.0, -0.05]);
+        c.bodies[0]
+            .pressure_probes
+            .insert("deck".into(), vec![0.0, 0.05]);
+    });
+    assert_eq!(outcome, Outcome::Finished);
+    let text = std::fs::read_to_string(dir.path().join("probes.csv")).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    assert_eq!(header, ["t", "deck", "keel"]);
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|s| s.parse().unwrap()).collect())
+        .filter(|r: &Vec<f64>| r[0] >= 0.25)
+        .collect();
+    let mean = |k: usize| rows.iter().map(|r| r[k]).sum::<f64>() / rows.len() as f64;
+    let expect = 1000.0 * 9.81 * 0.05;
+    println!(
+        "keel {:.1} Pa vs rho g d {expect:.1} Pa; deck {:.1} Pa",
+        mean(2),
+        mean(1)
+    );
+    assert!((mean(2) - expect).abs() < 0.05 * expect, "keel {}", mean(2));
+    // The deck is dry.
+    assert!(mean(1).abs() < 0.02 * expect, "deck {}", mean(1));
+}

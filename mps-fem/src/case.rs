@@ -62,6 +62,19 @@ pub struct CouplingSection {
     /// instability of a light structure.
     #[serde(default = "one_f64")]
     pub relaxation: f64,
+    /// Sub-iterations per step at most: 1 (default) is the explicit
+    /// serial staggered scheme; more iterates each step's fluid and
+    /// structure to a common interface with Aitken relaxation (needs
+    /// `substeps = 1`), the remedy for a light structure.
+    #[serde(default = "one")]
+    pub iterations: usize,
+    /// Relative tolerance on the loads between sub-iterations.
+    #[serde(default = "tolerance_default")]
+    pub tolerance: f64,
+}
+
+fn tolerance_default() -> f64 {
+    1e-3
 }
 
 fn one_f64() -> f64 {
@@ -79,6 +92,8 @@ impl Default for CouplingSection {
             face_pressure: false,
             growth_warning: growth_default(),
             relaxation: 1.0,
+            iterations: 1,
+            tolerance: tolerance_default(),
         }
     }
 }
@@ -647,6 +662,28 @@ impl Case {
                 format!("must lie in (0, 1] (got {w}); 1 is no relaxation"),
             ));
         }
+        if self.coupling.iterations == 0 {
+            return Err(err(
+                "coupling.iterations",
+                "must be at least 1 (1: the explicit scheme; more: sub-iterations)".into(),
+            ));
+        }
+        if self.coupling.iterations > 1 && self.coupling.substeps != 1 {
+            return Err(err(
+                "coupling.iterations",
+                format!(
+                    "sub-iterations take one fluid step per structural step: set substeps = 1 (got {})",
+                    self.coupling.substeps
+                ),
+            ));
+        }
+        let tol = self.coupling.tolerance;
+        if !(tol > 0.0 && tol < 1.0) {
+            return Err(err(
+                "coupling.tolerance",
+                format!("must lie in (0, 1) (got {tol}); 1e-3 is the default"),
+            ));
+        }
         if self.coupling.substeps == 0 {
             return Err(err(
                 "coupling.substeps",
@@ -735,6 +772,27 @@ impl Case {
             }
         }
         let mut names = std::collections::HashSet::new();
+        for (k, b) in self.bodies.iter().enumerate() {
+            for (name, point) in &b.pressure_probes {
+                let f = format!("bodies[{k}].pressure_probes.{name}");
+                if b.boundary.is_none() {
+                    return Err(err(
+                        &f,
+                        "a pressure probe reads the body's boundary particles: give the body a `boundary`".into(),
+                    ));
+                }
+                if name.is_empty() || name.contains(',') || name.contains('"') || name == "t" {
+                    return Err(err(&f, format!("`{name}` is not a usable CSV column name")));
+                }
+                if !names.insert(name.clone()) {
+                    return Err(err(
+                        &f,
+                        format!("`{name}` names two probes: probes.csv needs one column each"),
+                    ));
+                }
+                vec_len(&f, point)?;
+            }
+        }
         for (k, p) in self.probes.iter().enumerate() {
             if p.name.is_empty() || p.name.contains(',') || p.name.contains('"') || p.name == "t" {
                 return Err(err(

@@ -58,12 +58,10 @@ pub struct Boundary {
     pub mean_pressure: f64,
     /// The loads handed to the structure at the last structural step
     /// (after relaxation): total about the cg and per node.
-    #[allow(clippy::type_complexity)]
-    pub used: Option<(
-        Vector3<f64>,
-        Vector3<f64>,
-        Vec<(Vector3<f64>, Vector3<f64>)>,
-    )>,
+    /// Pressure probes: (name, indices into `particles` of the wall
+    /// particles read), in the case's order.
+    pub probes: Vec<(String, Vec<usize>)>,
+    pub used: Option<InterfaceLoads>,
 }
 
 /// The coupling state of a simulation.
@@ -73,8 +71,16 @@ pub struct Coupling {
     pub substeps: usize,
     pub face_pressure: bool,
     pub growth_warning: f64,
-    /// Under-relaxation of the fluid loads, 1 = none (see [`fluid_loads`]).
+    /// Under-relaxation of the fluid loads, 1 = none (see [`fluid_loads`]);
+    /// with sub-iterations, Aitken's first factor.
     pub relaxation: f64,
+    /// Sub-iterations per step at most (1: the explicit scheme) and their
+    /// relative tolerance on the loads (`Simulation::implicit_step`).
+    pub iterations: usize,
+    pub tolerance: f64,
+    /// Sub-iterations taken in all, and steps that hit `iterations`.
+    pub sub_iterations: u64,
+    pub unconverged: u64,
     /// Fluid steps and time since the last structural step.
     pub count: usize,
     pub elapsed: f64,
@@ -85,12 +91,16 @@ pub struct Coupling {
 }
 
 impl Coupling {
-    pub fn new(substeps: usize, face_pressure: bool, growth_warning: f64, relaxation: f64) -> Self {
+    pub fn new(s: &crate::case::CouplingSection) -> Self {
         Coupling {
-            substeps: substeps.max(1),
-            face_pressure,
-            growth_warning,
-            relaxation,
+            substeps: s.substeps.max(1),
+            face_pressure: s.face_pressure,
+            growth_warning: s.growth_warning,
+            relaxation: s.relaxation,
+            iterations: s.iterations.max(1),
+            tolerance: s.tolerance,
+            sub_iterations: 0,
+            unconverged: 0,
             count: 0,
             elapsed: 0.0,
             structural_steps: 0,
@@ -183,6 +193,10 @@ fn rectangle(
     }
 }
 
+/// A placed body rectangle: the body's position and rotation, the
+/// rectangle's centre (body frame) and half sizes.
+type Placed = (Vector3<f64>, Matrix3<f64>, Vector3<f64>, [f64; 2]);
+
 /// Places each body's boundary particles in the fluid's particle set:
 /// fluid, tank walls and dummies within half a spacing of a body's
 /// rectangle are removed first, then the body's lattice particles added.
@@ -240,7 +254,23 @@ pub fn attach<const D: usize>(
         })
         .collect();
     p.retain(&keep);
-    for (k, c, h, cells) in rects {
+    // Where two bodies' rectangles overlap (the wedge's keel), the earlier
+    // body keeps its particles: coincident particles would make the
+    // kernel infinite.
+    let placed: Vec<Placed> = rects
+        .iter()
+        .map(|(k, c, h, _)| {
+            let b = &bodies[*k];
+            (b.rigid.position, b.rigid.rotation(), *c, *h)
+        })
+        .collect();
+    for (n_rect, (k, c, h, cells)) in rects.into_iter().enumerate() {
+        let taken = |x: &Vector3<f64>| {
+            placed[..n_rect].iter().any(|(pos, rot, c, h)| {
+                let r = rot.transpose() * (x - pos) - c;
+                r.x.abs() < h[0] + tol && r.y.abs() < h[1] + tol
+            })
+        };
         let body = &mut bodies[k];
         let (nx, ny) = (cells[0], cells[1]);
         // Lattice of the rectangle: spacing dp, cell centres.
@@ -269,12 +299,16 @@ pub fn attach<const D: usize>(
             None => Vec::new(),
         };
         let mut list = Vec::new();
+        let mut cell_of = Vec::new();
         let mut wall_id = std::collections::HashMap::new();
         let first = p.len();
         for j in 0..ny {
             for i in 0..nx {
                 let wall = i == 0 || j == 0 || i == nx - 1 || j == ny - 1;
                 let r = local(i, j);
+                if taken(&body.rigid.to_global(&r)) {
+                    continue;
+                }
                 let (along_y, low) = face(i, j);
                 let normal = match (along_y, low) {
                     (true, true) => Vector3::y(),
@@ -306,6 +340,7 @@ pub fn attach<const D: usize>(
                 if wall {
                     wall_id.insert((i, j), id);
                 }
+                cell_of.push((i, j));
                 list.push(BoundaryParticle {
                     id,
                     wall,
@@ -321,7 +356,7 @@ pub fn attach<const D: usize>(
             if bp.wall {
                 continue;
             }
-            let (i, j) = ((n as i64) % nx, (n as i64) / nx);
+            let (i, j) = cell_of[n];
             let w = match face(i, j) {
                 (true, true) => (i, 0),
                 (true, false) => (i, ny - 1),
@@ -330,8 +365,10 @@ pub fn attach<const D: usize>(
             };
             p.wall_ref[first + n] = wall_id.get(&w).copied().unwrap_or(NO_WALL);
         }
+        let probes = probe_particles(&specs[k], body, &list, dp, k, path)?;
         body.boundary = Some(Boundary {
             particles: list,
+            probes,
             samples: 0,
             force: Vector3::zeros(),
             moment: Vector3::zeros(),
@@ -343,6 +380,78 @@ pub fn attach<const D: usize>(
     debug_assert!(p.body.len() == p.len() && p.body.iter().all(|&b| b == NO_BODY || b < 1 << 20));
     fluid.invalidate();
     Ok(())
+}
+
+/// The wall particles each of a body's pressure probes reads: the one
+/// nearest the probe point (within 2 dp of it) and those of the same face
+/// within one spacing of it: a sensor about 3 dp wide on a flat face.
+fn probe_particles(
+    spec: &BodySpec,
+    body: &Body,
+    list: &[BoundaryParticle],
+    dp: f64,
+    k: usize,
+    path: &Path,
+) -> Result<Vec<(String, Vec<usize>)>, CaseError> {
+    let rest = |bp: &BoundaryParticle| match &body.elastic {
+        Some(e) if bp.node != NO_NODE => e.r0[bp.node as usize] + bp.offset,
+        _ => bp.offset,
+    };
+    let mut out = Vec::new();
+    for (name, point) in &spec.pressure_probes {
+        let mut x = body.model_origin;
+        for (a, v) in point.iter().enumerate().take(3) {
+            x[a] += v;
+        }
+        let dist: Vec<(usize, f64)> = list
+            .iter()
+            .enumerate()
+            .filter(|(_, bp)| bp.wall)
+            .map(|(n, bp)| (n, (rest(bp) - x).norm()))
+            .collect();
+        let (nearest, near) = dist
+            .iter()
+            .copied()
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap_or((0, f64::INFINITY));
+        if near > 2.0 * dp {
+            return Err(CaseError {
+                file: path.to_owned(),
+                field: format!("bodies[{k}].pressure_probes.{name}"),
+                message: format!(
+                    "body `{}`: the point {point:?} (model frame) is {near:.4} m from the nearest wall \
+                     particle, more than 2 dp: put it on the body's wetted surface",
+                    spec.name
+                ),
+            });
+        }
+        // The nearest wall particle and its neighbours on the same face.
+        let face = list[nearest].normal;
+        let ids = dist
+            .iter()
+            .filter(|d| d.1 <= near + 1.01 * dp && list[d.0].normal == face)
+            .map(|d| d.0)
+            .collect();
+        out.push((name.clone(), ids));
+    }
+    Ok(out)
+}
+
+/// The current pressure (Pa) at each of the bodies' pressure probes: the
+/// mean over its wall particles, in body then probe order.
+pub fn probe_pressures<const D: usize>(fluid: &Fluid<D>, bodies: &[Body]) -> Vec<f64> {
+    let mut out = Vec::new();
+    for b in bodies {
+        let Some(bd) = &b.boundary else { continue };
+        for (_, ids) in &bd.probes {
+            let sum: f64 = ids
+                .iter()
+                .map(|&n| fluid.particles.pressure[fluid.index_of(bd.particles[n].id)])
+                .sum();
+            out.push(sum / ids.len().max(1) as f64);
+        }
+    }
+    out
 }
 
 /// Adds the fluid step's wall pressures to each body's sums (Eq. 23).
@@ -383,29 +492,70 @@ fn placement(
     }
 }
 
+/// The fluid's loads on one body over a structural step: the total force
+/// and moment about the cg (global) and, on an elastic body, the per-node
+/// force and moment about the node (grouping exchange, Fig. 4).
+#[derive(Clone, Debug, PartialEq)]
+pub struct InterfaceLoads {
+    pub force: Vector3<f64>,
+    pub moment: Vector3<f64>,
+    pub nodal: Vec<(Vector3<f64>, Vector3<f64>)>,
+}
+
+impl InterfaceLoads {
+    /// The loads as one vector (sub-iterations: residuals, Aitken).
+    pub fn flat(&self) -> Vec<f64> {
+        let mut v: Vec<f64> = self
+            .force
+            .iter()
+            .chain(self.moment.iter())
+            .copied()
+            .collect();
+        for (f, m) in &self.nodal {
+            v.extend(f.iter().chain(m.iter()));
+        }
+        v
+    }
+
+    /// The inverse of [`InterfaceLoads::flat`].
+    pub fn from_flat(v: &[f64]) -> Self {
+        let v3 = |k: usize| Vector3::new(v[k], v[k + 1], v[k + 2]);
+        InterfaceLoads {
+            force: v3(0),
+            moment: v3(3),
+            nodal: (6..v.len())
+                .step_by(6)
+                .map(|k| (v3(k), v3(k + 3)))
+                .collect(),
+        }
+    }
+
+    /// `self + w (other - self)`.
+    pub fn towards(&self, other: &InterfaceLoads, w: f64) -> InterfaceLoads {
+        let a = self.flat();
+        let b = other.flat();
+        Self::from_flat(
+            &a.iter()
+                .zip(&b)
+                .map(|(x, y)| x + w * (y - x))
+                .collect::<Vec<_>>(),
+        )
+    }
+}
+
 /// The fluid loads of the structural step from the averaged pressures
-/// (Eqs. 23-24): per node (beams) into `loads.fluid`, and the total about
-/// the cg. Returns the external force and moment to hand to `Body::step`
-/// (the total for a rigid body; zero for an elastic one, whose nodal loads
-/// reach its frame through `applied_resultant`). Resets the sums.
-///
-/// `relaxation` omega < 1 under-relaxes the loads against the previous
-/// step's, F = F_prev + omega (F_new - F_prev): a remedy for the added-mass
-/// instability of the weak coupling (a light structure in much fluid),
-/// at the price of a lag of about dt_s / omega in the loads.
-pub fn fluid_loads(
+/// (Eqs. 23-24), measured on the body's current configuration; records
+/// the totals and the mean wall pressure in the boundary and resets the
+/// pressure sums. `None` for a body without boundary particles.
+pub fn measure_loads(
     body: &mut Body,
     dim: usize,
     dp: f64,
     density: f64,
     gravity: Vector3<f64>,
     face_pressure: bool,
-    relaxation: f64,
-) -> (Vector3<f64>, Vector3<f64>) {
-    let zero = (Vector3::zeros(), Vector3::zeros());
-    let Some(bd) = &body.boundary else {
-        return zero;
-    };
+) -> Option<InterfaceLoads> {
+    let bd = body.boundary.as_ref()?;
     let u = body.elastic.as_ref().map(|e| e.displacement());
     let n_nodes = body.elastic.as_ref().map_or(0, |e| e.model.n_nodes());
     let mut nodal = vec![(Vector3::zeros(), Vector3::zeros()); n_nodes];
@@ -442,22 +592,53 @@ pub fn fluid_loads(
     for bp in &mut bd.particles {
         bp.pressure_sum = 0.0;
     }
-    if let Some((pf, pm, pn)) = &bd.used {
-        let w = relaxation;
-        ft = pf + w * (ft - pf);
-        mt = pm + w * (mt - pm);
-        for (n, p) in nodal.iter_mut().zip(pn) {
-            n.0 = p.0 + w * (n.0 - p.0);
-            n.1 = p.1 + w * (n.1 - p.1);
-        }
-    }
-    bd.used = Some((ft, mt, nodal.clone()));
-    if body.elastic.is_some() {
-        body.loads.fluid = nodal;
+    Some(InterfaceLoads {
+        force: ft,
+        moment: mt,
+        nodal,
+    })
+}
+
+/// Hands loads to the body for its next step and remembers them: per node
+/// into `loads.fluid` (elastic bodies, whose frame feels them through
+/// `applied_resultant`), or as the returned external force and moment
+/// about the cg for `Body::step` (rigid bodies; zero for elastic ones).
+pub fn apply_loads(body: &mut Body, loads: InterfaceLoads) -> (Vector3<f64>, Vector3<f64>) {
+    let zero = (Vector3::zeros(), Vector3::zeros());
+    let out = if body.elastic.is_some() {
+        body.loads.fluid = loads.nodal.clone();
         zero
     } else {
-        (ft, mt)
+        (loads.force, loads.moment)
+    };
+    if let Some(bd) = &mut body.boundary {
+        bd.used = Some(loads);
     }
+    out
+}
+
+/// The explicit scheme's loads: [`measure_loads`], under-relaxed against
+/// the previous step's, F = F_prev + omega (F_new - F_prev), then applied.
+/// omega < 1 is a remedy for the added-mass instability of the weak
+/// coupling (a light structure in much fluid), at the price of a lag of
+/// about dt_s / omega in the loads.
+pub fn fluid_loads(
+    body: &mut Body,
+    dim: usize,
+    dp: f64,
+    density: f64,
+    gravity: Vector3<f64>,
+    face_pressure: bool,
+    relaxation: f64,
+) -> (Vector3<f64>, Vector3<f64>) {
+    let Some(new) = measure_loads(body, dim, dp, density, gravity, face_pressure) else {
+        return (Vector3::zeros(), Vector3::zeros());
+    };
+    let loads = match body.boundary.as_ref().and_then(|bd| bd.used.as_ref()) {
+        Some(prev) => prev.towards(&new, relaxation),
+        None => new,
+    };
+    apply_loads(body, loads)
 }
 
 /// Moves a body's boundary particles to its new state; velocities are the

@@ -121,7 +121,7 @@ fn check<const D: usize>(case: &Case, path: &Path) -> Result<(), CaseError> {
     println!("time step   {:e} s ({:?})", dt, sim.control);
     if sim.fluid.is_some() {
         println!(
-            "courant     {:.3} (u dt / dp with the free-fall speed estimate u = {:.3} m/s; limit mps.courant_max = {})",
+            "courant     {:.3} (u dt / dp with the speed estimate u = sqrt(2 g H) + initial speed = {:.3} m/s; limit mps.courant_max = {})",
             sim.speed_estimate * dt / case.dp(),
             sim.speed_estimate,
             case.mps.courant_max
@@ -157,7 +157,7 @@ fn check<const D: usize>(case: &Case, path: &Path) -> Result<(), CaseError> {
         "memory      about {:.1} MiB",
         sim.memory_estimate() as f64 / 1048576.0
     );
-    println!("probes      {}", sim.probes.len());
+    println!("probes      {}", sim.probe_names().len());
     println!("ok");
     Ok(())
 }

@@ -96,6 +96,13 @@ fn summary_json<const D: usize>(
             "substeps": sim.coupling.substeps,
             "structural_steps": sim.coupling.structural_steps,
             "added_mass_warnings": sim.coupling.warning_count,
+            "iterations": sim.coupling.iterations,
+            "mean_sub_iterations": if sim.coupling.structural_steps > 0 && sim.coupling.iterations > 1 {
+                sim.coupling.sub_iterations as f64 / sim.coupling.structural_steps as f64
+            } else {
+                1.0
+            },
+            "unconverged_steps": sim.coupling.unconverged,
         },
     });
     serde_json::to_string_pretty(&v).unwrap() + "\n"
@@ -140,11 +147,12 @@ fn write_probes<const D: usize>(
     sim: &Simulation<D>,
     folder: &mut RunFolder,
 ) -> std::io::Result<()> {
-    if sim.probes.is_empty() {
+    let values = sim.probe_values();
+    if values.is_empty() {
         return Ok(());
     }
     let mut row = format!("{:.9e}", sim.time);
-    for v in sim.probe_values() {
+    for v in values {
         row.push_str(&format!(",{v:.6e}"));
     }
     row.push('\n');
@@ -255,9 +263,9 @@ pub fn run<const D: usize>(
     let probes_path = dir.join("probes.csv");
     let mut probes = File::create(&probes_path).map_err(|e| io_context(&probes_path, e))?;
     let mut header = String::from("t");
-    for p in &sim.probes {
+    for name in sim.probe_names() {
         header.push(',');
-        header.push_str(&p.name);
+        header.push_str(&name);
     }
     header.push('\n');
     probes.write_all(header.as_bytes())?;

@@ -5,7 +5,7 @@
 
 use crate::body::Body;
 use crate::case::{build_body, Case, CaseError};
-use crate::coupling::{self, Coupling};
+use crate::coupling::{self, Coupling, InterfaceLoads};
 use crate::fluid::{Fluid, FluidParams, StepError, StepReport};
 use crate::particles::Kind;
 use crate::pressure::SolveReport;
@@ -120,12 +120,7 @@ impl<const D: usize> Simulation<D> {
                 .collect(),
             counters: Counters::default(),
             speed_estimate,
-            coupling: Coupling::new(
-                cp.substeps,
-                cp.face_pressure,
-                cp.growth_warning,
-                cp.relaxation,
-            ),
+            coupling: Coupling::new(cp),
         })
     }
 
@@ -159,7 +154,14 @@ impl<const D: usize> Simulation<D> {
             .iter()
             .map(|v| v.norm())
             .fold(0.0f64, f64::max);
-        let speed_estimate = (2.0 * g.norm() * scene.fluid_height).sqrt() + v0;
+        // A body's initial (or prescribed) speed: the wedge enters at 30 m/s.
+        let vb = case
+            .bodies
+            .iter()
+            .filter_map(|b| b.velocity.as_ref())
+            .map(|v| v.iter().map(|c| c * c).sum::<f64>().sqrt())
+            .fold(0.0f64, f64::max);
+        let speed_estimate = (2.0 * g.norm() * scene.fluid_height).sqrt() + v0.max(vb);
         let (control, dt) = match (s.dt, s.courant) {
             (Some(dt), _) => {
                 let c = speed_estimate * dt / dp;
@@ -169,8 +171,8 @@ impl<const D: usize> Simulation<D> {
                         file: path.to_owned(),
                         field: "simulation.dt".into(),
                         message: format!(
-                            "dt = {dt} s gives a Courant number u dt / dp = {c:.3} with the free-fall speed \
-                             u = sqrt(2 g H) = {speed_estimate:.3} m/s, above mps.courant_max = {}: \
+                            "dt = {dt} s gives a Courant number u dt / dp = {c:.3} with the speed estimate \
+                             u = sqrt(2 g H) + initial speed = {speed_estimate:.3} m/s, above mps.courant_max = {}: \
                              use dt <= {limit:.3e} s ({:.0} % smaller), or `courant = 0.2` for an adaptive step",
                             m.courant_max,
                             100.0 * (1.0 - limit / dt)
@@ -238,7 +240,10 @@ impl<const D: usize> Simulation<D> {
     /// One step; the clock, counters and next dt follow.
     pub fn advance(&mut self) -> Result<StepReport, StepError> {
         let dt = self.step_length();
+        let implicit =
+            self.fluid.is_some() && !self.bodies.is_empty() && self.coupling.iterations > 1;
         let rep = match &mut self.fluid {
+            _ if implicit => self.implicit_step(dt)?,
             Some(f) => f.step(dt)?,
             None => StepReport {
                 ppe: SolveReport {
@@ -251,7 +256,9 @@ impl<const D: usize> Simulation<D> {
                 surface_particles: 0,
             },
         };
-        if self.fluid.is_some() && !self.bodies.is_empty() {
+        if implicit {
+            // Structures and fluid advanced together above.
+        } else if self.fluid.is_some() && !self.bodies.is_empty() {
             self.coupled_structures(dt)?;
         } else {
             for b in &mut self.bodies {
@@ -279,6 +286,114 @@ impl<const D: usize> Simulation<D> {
             self.dt = (courant * l0 / u).min(dt_max).min(1.2 * self.dt);
         }
         Ok(rep)
+    }
+
+    /// One fluid step and one structural step of length `dt`, iterated
+    /// to a common interface (sub-iterations, `coupling.iterations` > 1):
+    /// from the state at t, the structures step under trial loads F_i,
+    /// their boundary particles move, the fluid steps, and the loads
+    /// measured on the new configuration give the residual r_i = F~_i -
+    /// F_i. The trial loads follow Aitken's relaxation, F_{i+1} = F_i +
+    /// w_i r_i with w_i = -w_{i-1} r_{i-1}.(r_i - r_{i-1}) / |r_i -
+    /// r_{i-1}|^2 (w_0 = `coupling.relaxation`), until |r_i| <= tolerance
+    /// |F~_i| (forces and moments in N and N m; a floor of the bodies'
+    /// weight keeps the test meaningful near zero load). The first trial
+    /// is the previous step's loads. The remedy for the added-mass
+    /// instability of the explicit scheme, at one fluid step per
+    /// sub-iteration.
+    fn implicit_step(&mut self, dt: f64) -> Result<StepReport, StepError> {
+        let fluid0 = self.fluid.take().expect("a coupled case has fluid");
+        let bodies0 = self.bodies.clone();
+        let (dim, dp) = (D, fluid0.params.l0);
+        let rho = fluid0.params.density;
+        let g = coupling_gravity(&fluid0.params.gravity);
+        let face = self.coupling.face_pressure;
+        let floor = bodies0
+            .iter()
+            .map(|b| b.rigid.mass * g.norm())
+            .sum::<f64>()
+            .max(1e-12);
+        // Trial loads per body (flat), from the last step's.
+        let mut trial: Vec<Vec<f64>> = bodies0
+            .iter()
+            .map(
+                |b| match b.boundary.as_ref().and_then(|bd| bd.used.as_ref()) {
+                    Some(l) => l.flat(),
+                    None => {
+                        let n = b.elastic.as_ref().map_or(0, |e| e.model.n_nodes());
+                        vec![0.0; 6 + 6 * n]
+                    }
+                },
+            )
+            .collect();
+        let (max_it, tol) = (self.coupling.iterations, self.coupling.tolerance);
+        let mut omega = self.coupling.relaxation;
+        let mut prev: Option<Vec<f64>> = None;
+        let t = self.time;
+        for it in 0..max_it {
+            let mut fluid = fluid0.clone();
+            let mut bodies = bodies0.clone();
+            for (b, f) in bodies.iter_mut().zip(&trial) {
+                let external = if b.boundary.is_some() {
+                    coupling::apply_loads(b, InterfaceLoads::from_flat(f))
+                } else {
+                    Default::default()
+                };
+                b.step(t, dt, external)
+                    .map_err(|e| StepError::Structure(e.to_string()))?;
+                coupling::move_boundary(&mut fluid, b, dt);
+            }
+            let rep = fluid.step(dt)?;
+            coupling::accumulate(&fluid, &mut bodies);
+            let mut r = Vec::new();
+            let (mut rn, mut fnorm) = (0.0, 0.0);
+            let mut measured = Vec::new();
+            for (b, f) in bodies.iter_mut().zip(&trial) {
+                let new = coupling::measure_loads(b, dim, dp, rho, g, face)
+                    .map_or_else(|| vec![0.0; f.len()], |l| l.flat());
+                for (x, y) in new.iter().zip(f) {
+                    r.push(x - y);
+                    rn += (x - y) * (x - y);
+                    fnorm += x * x;
+                }
+                measured.push(new);
+            }
+            let rel = rn.sqrt() / fnorm.sqrt().max(floor);
+            if rel <= tol || it + 1 == max_it {
+                let c = &mut self.coupling;
+                c.sub_iterations += it as u64 + 1;
+                c.unconverged += u64::from(rel > tol);
+                c.structural_steps += 1;
+                // The next step starts from the loads measured last.
+                for (b, m) in bodies.iter_mut().zip(&measured) {
+                    if let Some(bd) = &mut b.boundary {
+                        bd.used = Some(InterfaceLoads::from_flat(m));
+                    }
+                }
+                self.fluid = Some(fluid);
+                self.bodies = bodies;
+                return Ok(rep);
+            }
+            if let Some(p) = &prev {
+                let (mut num, mut den) = (0.0, 0.0);
+                for (ri, pi) in r.iter().zip(p) {
+                    num += pi * (ri - pi);
+                    den += (ri - pi) * (ri - pi);
+                }
+                if den > 0.0 {
+                    omega = (-omega * num / den).clamp(1e-3, 1.0);
+                }
+            }
+            let mut k = 0;
+            for f in &mut trial {
+                for x in f.iter_mut() {
+                    *x += omega * r[k];
+                    k += 1;
+                }
+            }
+            prev = Some(r);
+        }
+        unreachable!("the loop returns at its last iteration")
     }
 
     /// The structural side of the serial staggered scheme (Fig. 3), after
@@ -342,16 +457,32 @@ impl<const D: usize> Simulation<D> {
         }
     }
 
-    /// Pressure at each probe (Pa).
+    /// Pressure at each probe (Pa): the fluid probes, then the bodies'
+    /// pressure probes ([`Simulation::probe_names`] order).
     pub fn probe_values(&self) -> Vec<f64> {
         match &self.fluid {
-            Some(f) => self
-                .probes
-                .iter()
-                .map(|p| f.probe_pressure(&p.point))
-                .collect(),
+            Some(f) => {
+                let mut v: Vec<f64> = self
+                    .probes
+                    .iter()
+                    .map(|p| f.probe_pressure(&p.point))
+                    .collect();
+                v.extend(coupling::probe_pressures(f, &self.bodies));
+                v
+            }
             None => Vec::new(),
         }
+    }
+
+    /// The columns of probes.csv after `t`.
+    pub fn probe_names(&self) -> Vec<String> {
+        let mut v: Vec<String> = self.probes.iter().map(|p| p.name.clone()).collect();
+        for b in &self.bodies {
+            if let Some(bd) = &b.boundary {
+                v.extend(bd.probes.iter().map(|p| p.0.clone()));
+            }
+        }
+        v
     }
 
     /// Particle counts: fluid, wall, dummy.

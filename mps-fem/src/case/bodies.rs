@@ -212,6 +212,12 @@ pub struct BodySpec {
     /// of its length and `thickness`, a rigid body's rectangle of `size`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub boundary: Option<BoundarySpec>,
+    /// Pressure probes on the body's wetted surface, by name: points in
+    /// the model frame (beams: x along the axis from node 0, y across it;
+    /// rigid bodies: body axes about the cg). Each reads the wall
+    /// particles nearest the point; columns of probes.csv.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub pressure_probes: BTreeMap<String, Vec<f64>>,
 }
 
 /// `boundary = { thickness = T }` (beams) or `boundary = { size = [w, h] }`
