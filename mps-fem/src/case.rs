@@ -772,6 +772,21 @@ impl Case {
             }
         }
         let mut names = std::collections::HashSet::new();
+        for (k, p) in self.probes.iter().enumerate() {
+            if p.name.is_empty() || p.name.contains(',') || p.name.contains('"') || p.name == "t" {
+                return Err(err(
+                    &format!("probes[{k}].name"),
+                    format!("`{}` is not a usable CSV column name", p.name),
+                ));
+            }
+            if !names.insert(p.name.clone()) {
+                return Err(err(
+                    &format!("probes[{k}].name"),
+                    format!("`{}` is used twice", p.name),
+                ));
+            }
+            vec_len(&format!("probes[{k}].point"), &p.point)?;
+        }
         for (k, b) in self.bodies.iter().enumerate() {
             for (name, point) in &b.pressure_probes {
                 let f = format!("bodies[{k}].pressure_probes.{name}");
@@ -792,21 +807,6 @@ impl Case {
                 }
                 vec_len(&f, point)?;
             }
-        }
-        for (k, p) in self.probes.iter().enumerate() {
-            if p.name.is_empty() || p.name.contains(',') || p.name.contains('"') || p.name == "t" {
-                return Err(err(
-                    &format!("probes[{k}].name"),
-                    format!("`{}` is not a usable CSV column name", p.name),
-                ));
-            }
-            if !names.insert(p.name.clone()) {
-                return Err(err(
-                    &format!("probes[{k}].name"),
-                    format!("`{}` is used twice", p.name),
-                ));
-            }
-            vec_len(&format!("probes[{k}].point"), &p.point)?;
         }
         Ok(())
     }
