@@ -2,6 +2,7 @@
 //! with the key's name and the keys allowed; impossible values are refused
 //! with the field's path, what is allowed and how to fix it.
 
+pub use crate::damping::{DampingZoneSpec, InnerFace};
 use crate::fluid::GradientModel;
 use crate::pressure::PpeSolver;
 use serde::{Deserialize, Serialize};
@@ -31,6 +32,9 @@ pub struct Case {
     pub fluid_blocks: Vec<FluidBlock>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub probes: Vec<Probe>,
+    /// Wave damping zones (velocities relaxed towards zero; see `damping`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub damping_zones: Vec<DampingZoneSpec>,
     /// Structures: rigid bodies, beams, solids.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub bodies: Vec<BodySpec>,
@@ -608,6 +612,8 @@ impl Case {
             }
         }
         if !self.has_fluid() {
+            crate::damping::validate(&self.damping_zones, d, None)
+                .map_err(|(field, message)| err(&field, message))?;
             if self.bodies.is_empty() {
                 return Err(err(
                     "fluid_blocks",
@@ -750,6 +756,8 @@ impl Case {
             }
             vec_len(&format!("probes[{k}].point"), &p.point)?;
         }
+        crate::damping::validate(&self.damping_zones, d, Some((&tank.min[..], &tank.max[..])))
+            .map_err(|(field, message)| err(&field, message))?;
         Ok(())
     }
 }

@@ -3,6 +3,7 @@
 //! term, and the pressure-gradient correction of velocity and position.
 
 use crate::collision;
+use crate::damping::{self, DampingZone};
 use crate::neighbours::{Grid, NeighbourList};
 use crate::operators::Operators;
 use crate::particles::{Kind, Particles, NO_WALL};
@@ -156,6 +157,9 @@ pub struct Fluid<const D: usize> {
     pub times: PhaseTimes,
     /// Number density at the last pressure solve (Eq. 9).
     pub number_density: Vec<f64>,
+    /// Wave damping zones: fluid velocities relaxed towards zero after the
+    /// pressure correction (see [`crate::damping`]); empty by default.
+    pub damping: Vec<DampingZone<D>>,
     index_of_id: Vec<u32>,
     scratch: Vec<Vector<D>>,
     have_list: bool,
@@ -189,6 +193,7 @@ impl<const D: usize> Fluid<D> {
             ppe,
             times: PhaseTimes::default(),
             number_density: Vec::new(),
+            damping: Vec::new(),
             index_of_id: Vec::new(),
             scratch: Vec::new(),
             have_list: false,
@@ -478,6 +483,20 @@ impl<const D: usize> Fluid<D> {
                     *x += d * dt;
                 });
         }
+        // 9. Damping zones: u <- u exp(-c(x) dt) for fluid particles in a zone.
+        if !self.damping.is_empty() {
+            let zones = &self.damping;
+            let p = &mut self.particles;
+            let (vel, pos, kind) = (&mut p.vel, &p.pos, &p.kind);
+            vel.par_iter_mut()
+                .with_min_len(1024)
+                .enumerate()
+                .for_each(|(i, v)| {
+                    if kind[i] == Kind::Fluid {
+                        *v *= damping::factor(zones, &pos[i], dt);
+                    }
+                });
+        }
         let p = &self.particles;
         let max_speed = reduce::max(p.len(), |i| {
             if p.kind[i] == Kind::Fluid {
@@ -563,5 +582,76 @@ mod tests {
             let grad = ops.gradient(i, &pos, &nl, phi_i, |j| Some(p[j]));
             assert!((grad - b).norm() < 1e-9 * b.norm(), "{grad:?}");
         }
+    }
+}
+
+#[cfg(test)]
+mod damping_tests {
+    use super::*;
+    use crate::damping::{zones_of, DampingZoneSpec, InnerFace};
+
+    /// Two lone fluid particles (free surface, p = 0, no gravity): the one
+    /// inside a damping zone slows by exp(-c dt) per step, the one outside
+    /// keeps its velocity to the bit.
+    #[test]
+    fn a_damping_zone_relaxes_velocities_inside_and_leaves_the_rest() {
+        let l0 = 0.01;
+        let mut p = Particles::<2>::default();
+        let u0 = Vector::<2>::new(0.3, -0.2);
+        p.push(Kind::Fluid, Vector::<2>::new(0.1, 0.1), u0);
+        p.push(Kind::Fluid, Vector::<2>::new(0.9, 0.1), u0);
+        let params = FluidParams::<2> {
+            l0,
+            density: 1000.0,
+            viscosity: 0.0,
+            gravity: Vector::<2>::zeros(),
+            gamma: 0.01,
+            beta: 0.8,
+            alpha: 0.9,
+            collision_distance: 0.8,
+            collision_coefficient: 0.5,
+            ppe_tolerance: 1e-7,
+            ppe_max_iterations: 100,
+            clamp_negative_pressure: true,
+            gradient: GradientModel::MinimumSymmetric,
+            ppe_solver: PpeSolver::Jacobi,
+            void_dirichlet: true,
+        };
+        let mut f = Fluid::new(
+            p,
+            params,
+            2.1 * l0,
+            4.0 * l0,
+            Vector::<2>::new(-1.0, -1.0),
+            Vector::<2>::new(3.0, 2.0),
+        );
+        let spec = DampingZoneSpec {
+            min: vec![0.5, 0.0],
+            max: vec![1.0, 0.5],
+            strength: 50.0,
+            inner: InnerFace::MinX,
+        };
+        f.damping = zones_of(&[spec]);
+        let dt = 1e-3;
+        let mut expect = u0;
+        for _ in 0..100 {
+            // The zone's rate where the particle is at the step's end.
+            let k = f.index_of(1);
+            let x = f.particles.pos[k] + f.particles.vel[k] * dt;
+            let c = 50.0 * ((x[0] - 0.5) / 0.5).powi(2);
+            f.step(dt).unwrap();
+            expect *= (-c * dt).exp();
+        }
+        let (a, b) = (f.index_of(0), f.index_of(1));
+        assert_eq!(f.particles.vel[a], u0, "outside: untouched");
+        let v = f.particles.vel[b];
+        println!("inside: |u| {:.4e} -> {:.4e} m/s", u0.norm(), v.norm());
+        assert!(
+            (v - expect).norm() < 1e-6 * u0.norm(),
+            "{v:?} vs {expect:?}"
+        );
+        // The particle drifts from x = 0.9 to 0.93 where c = 32 to 37 /s:
+        // about exp(-3.3) = 0.037 of its speed is left after 0.1 s.
+        assert!(v.norm() < 0.05 * u0.norm());
     }
 }

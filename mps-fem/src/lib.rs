@@ -6,8 +6,8 @@
 //!
 //! The fluid core: [`kernel`] (Eq. 3), [`operators`] (Eqs. 4-7, 9, 11),
 //! [`neighbours`] (background grid), [`surface`] (Eqs. 10-11),
-//! [`collision`] (Eqs. 12-13), [`pressure`] (Eq. 8 and its solver) and the
-//! fractional step in [`fluid`]. [`state`] holds the whole simulation in one
+//! [`collision`] (Eqs. 12-13), [`pressure`] (Eq. 8 and its solver), the
+//! fractional step in [`fluid`] and its wave [`damping`] zones. [`state`] holds the whole simulation in one
 //! value; [`case`] reads case files, [`scene`] makes their particles, [`run`]
 //! drives a run folder, [`frame`] and [`vtk`] write results.
 //!
@@ -32,6 +32,7 @@ pub mod body;
 pub mod case;
 pub mod collision;
 pub mod coupling;
+pub mod damping;
 pub mod fluid;
 pub mod frame;
 pub mod hexahedron;

@@ -192,7 +192,8 @@ impl<const D: usize> Simulation<D> {
         };
         let re = m.re_density * dp;
         let re_lap = case.re_laplacian() * dp;
-        let fluid = Fluid::new(scene.particles, params, re, re_lap, scene.lo, scene.hi);
+        let mut fluid = Fluid::new(scene.particles, params, re, re_lap, scene.lo, scene.hi);
+        fluid.damping = crate::damping::zones_of(&case.damping_zones);
         Ok((fluid, control, dt, speed_estimate))
     }
 
