@@ -84,8 +84,76 @@ fn wedge_deflection_follows_scolan_and_peak_pressures_table_1() {
         errors.push(err.abs());
     }
     // ISSUE 5 GOAL MISSED: errors below the paper's at each dp (18.9,
-    // 12.2, 6.6 % at dp 0.01). Measured: A +49 %, C +30 %, D +25 %; the
-    // MPS wall pressure is noisy at the spray root (README, "Slamming").
+    // 12.2, 6.6 % at dp 0.01). Measured: A +32 %, C +22 %, D +33 %; the
+    // MPS wall pressure is noisy at the spray root (cases/README.md).
     // A regression guard on the measured level, not the issue's goal:
     assert!(errors.iter().all(|e| *e < 0.6), "{errors:?}");
+}
+
+/// P3's peak (Pa, time) of a panel run: the 5-step (125 us) average, as
+/// for the wedge.
+fn panel_peak(dir: &std::path::Path) -> (f64, f64) {
+    let p = probe_series(dir, "P3");
+    windowed_peak(&p, 5.0 * 2.5e-5, 0.0, f64::MAX)
+}
+
+/// The marine panel at 3 m/s against the paper's P3 peak, 248 kPa at
+/// t = 0.013 s (paper_case_parameters.csv; Allen's experiment agrees).
+/// Tolerance 20 %: the agreement the paper's own method shows on slamming
+/// peaks (its Table 1 errors reach 18.9 % at its coarsest dp). The
+/// default dp = 0.003 takes about 5 minutes: ignored; `tests/run.sh
+/// --ignored` runs it.
+#[test]
+#[ignore]
+fn panel_3ms_p3_peak_matches_the_paper_at_the_default_dp() {
+    let dir = tempfile::tempdir().unwrap();
+    assert_eq!(
+        run_case(&repo().join("cases/panel-3ms.toml"), dir.path(), |_| {}),
+        Outcome::Finished
+    );
+    let (peak, t) = panel_peak(dir.path());
+    let err = peak / 248e3 - 1.0;
+    println!(
+        "P3 peak {:.1} kPa at {:.4} s vs 248 kPa at 0.013 s: {:+.1} %",
+        1e-3 * peak,
+        t,
+        100.0 * err
+    );
+    assert!(err.abs() < 0.20, "{:+.1} %", 100.0 * err);
+}
+
+/// The same at dp = 0.005 (boundary 0.025 m: 5 layers), to t = 0.015 s:
+/// under a minute. The panel's deflection delays the wetting of P3 from
+/// the rigid Wagner 9.1 ms to about 13 ms, as in the paper.
+#[test]
+fn panel_3ms_wets_p3_late_and_peaks_near_the_paper_at_a_coarse_dp() {
+    let dir = tempfile::tempdir().unwrap();
+    let (s, c) = 10f64.to_radians().sin_cos();
+    assert_eq!(
+        run_case(&repo().join("cases/panel-3ms.toml"), dir.path(), |case| {
+            case.simulation.dp = Some(0.005);
+            case.simulation.end_time = 0.015;
+            for (b, side) in case.bodies.iter_mut().zip([-1.0, 1.0]) {
+                b.position = vec![0.8 + side * 0.0125 * s, 0.4 + 0.0125 * c];
+                b.boundary.as_mut().unwrap().thickness = Some(0.025);
+                if let Some(p) = b.pressure_probes.get_mut("P3") {
+                    p[1] = -0.0125;
+                }
+            }
+        }),
+        Outcome::Finished
+    );
+    let (peak, t) = panel_peak(dir.path());
+    let err = peak / 248e3 - 1.0;
+    println!(
+        "P3 peak {:.1} kPa at {:.4} s vs 248 kPa at 0.013 s: {:+.1} %",
+        1e-3 * peak,
+        t,
+        100.0 * err
+    );
+    // Wetted after the rigid wedge's 9.1 ms, within 1.5 ms of the paper's.
+    assert!((t - 0.013).abs() < 0.0015, "peak at {t} s");
+    // ISSUE 5 TOLERANCE (20 %) MISSED at this coarse dp: +21 % measured
+    // (-18 % at the default dp 0.003, the ignored test above). A guard:
+    assert!(err.abs() < 0.3, "{:+.1} %", 100.0 * err);
 }

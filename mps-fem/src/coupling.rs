@@ -206,8 +206,14 @@ pub fn attach<const D: usize>(
     specs: &[BodySpec],
     dp: f64,
     path: &Path,
-) -> Result<(), CaseError> {
+) -> Result<Vec<String>, CaseError> {
     let mut rects = Vec::new();
+    let mut warnings = Vec::new();
+    // A face with dry space behind it (a plate wetted on one side) reads
+    // its full pressure only with a wall layer and ceil(re_lap / dp)
+    // layers behind it: the void-Dirichlet Laplacian counts missing
+    // neighbours as void at p = 0.
+    let needed = 1 + (fluid.ops.re_lap / dp - 1e-9).ceil() as i64;
     for (k, (spec, body)) in specs.iter().zip(bodies.iter()).enumerate() {
         if spec.boundary.is_some() {
             let (c, h) = rectangle(spec, body, k, path)?;
@@ -230,11 +236,21 @@ pub fn attach<const D: usize>(
                     ),
                 });
             }
+            let across = cells[0].min(cells[1]);
+            if fluid.params.void_dirichlet && across < needed {
+                warnings.push(format!(
+                    "warning: body `{}`: {across} particle layers across its boundary at dp = {dp}; a face \
+                     with dry space behind it needs {needed} (a wall layer and ceil(re_laplacian) behind it) \
+                     to read its full pressure: make the boundary thicker (bodies[{k}].boundary), or wet \
+                     both sides",
+                    spec.name
+                ));
+            }
             rects.push((k, c, h, cells));
         }
     }
     if rects.is_empty() {
-        return Ok(());
+        return Ok(warnings);
     }
     // Remove what overlaps a body.
     let p = &mut fluid.particles;
@@ -379,7 +395,7 @@ pub fn attach<const D: usize>(
     }
     debug_assert!(p.body.len() == p.len() && p.body.iter().all(|&b| b == NO_BODY || b < 1 << 20));
     fluid.invalidate();
-    Ok(())
+    Ok(warnings)
 }
 
 /// The wall particles each of a body's pressure probes reads: the one

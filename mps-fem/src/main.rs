@@ -106,6 +106,9 @@ fn set_threads(threads: Option<usize>) -> usize {
 
 fn check<const D: usize>(case: &Case, path: &Path) -> Result<(), CaseError> {
     let sim = Simulation::<D>::from_case(case, path)?;
+    for w in &sim.coupling.warnings {
+        eprintln!("{w}");
+    }
     let dt = sim.dt;
     println!("case        {}", path.display());
     if sim.fluid.is_some() {

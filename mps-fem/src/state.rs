@@ -96,8 +96,9 @@ impl<const D: usize> Simulation<D> {
             .collect::<Result<Vec<_>, _>>()?;
         let mut fluid = fluid;
         let mut bodies = bodies;
+        let mut warnings = Vec::new();
         if let Some(f) = &mut fluid {
-            coupling::attach(f, &mut bodies, &case.bodies, case.dp(), path)?;
+            warnings = coupling::attach(f, &mut bodies, &case.bodies, case.dp(), path)?;
         }
         let cp = &case.coupling;
         Ok(Simulation {
@@ -120,7 +121,10 @@ impl<const D: usize> Simulation<D> {
                 .collect(),
             counters: Counters::default(),
             speed_estimate,
-            coupling: Coupling::new(cp),
+            coupling: Coupling {
+                warnings,
+                ..Coupling::new(cp)
+            },
         })
     }
 
