@@ -193,3 +193,44 @@ fn a_body_pressure_probe_reads_the_hydrostatic_pressure_at_the_keel() {
     // The deck is dry.
     assert!(mean(1).abs() < 0.02 * expect, "deck {}", mean(1));
 }
+
+/// The added-mass instability on the floating box (density 500) and its
+/// remedy. Without relaxation the explicit scheme's fluid force flips by
+/// about twice the box's weight from step to step, and the run must say
+/// so; with sub-iterations (Aitken) the force changes by under 5 % of the
+/// weight a step (the relaxed explicit scheme: about 0.3 %), every step
+/// converges, and it takes few sub-iterations. The 5 % is a bound on what
+/// is a smooth force at dt = 1 ms for a box heaving by millimetres.
+#[test]
+fn sub_iterations_remove_the_added_mass_flip_that_the_explicit_scheme_reports() {
+    let case = repo().join("cases/floating-rest.toml");
+    let weight = 10.0 * 9.81;
+    let run = |iterations: usize, relaxation: f64| {
+        let dir = tempfile::tempdir().unwrap();
+        let out = run_case(&case, dir.path(), |c| {
+            c.simulation.end_time = 0.3;
+            c.coupling.relaxation = relaxation;
+            c.coupling.iterations = iterations;
+        });
+        assert_eq!(out, Outcome::Finished);
+        let fy: Vec<f64> = body_rows(dir.path(), "box").iter().map(|r| r[8]).collect();
+        let change =
+            fy.windows(2).map(|w| (w[1] - w[0]).abs()).sum::<f64>() / (fy.len() - 1) as f64;
+        let s: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.path().join("summary.json")).unwrap(),
+        )
+        .unwrap();
+        (change, s["coupling"].clone())
+    };
+    let (explicit, s0) = run(1, 1.0);
+    println!("explicit, no relaxation: mean step change {explicit:.2} N; {s0}");
+    assert!(explicit > weight, "no flip: {explicit} N");
+    assert!(s0["added_mass_warnings"].as_u64().unwrap() >= 1, "{s0}");
+    let (implicit, s1) = run(20, 0.5);
+    println!("sub-iterations: mean step change {implicit:.2} N; {s1}");
+    assert!(implicit < 0.05 * weight, "{implicit} N");
+    assert_eq!(s1["unconverged_steps"], 0, "{s1}");
+    assert_eq!(s1["added_mass_warnings"], 0, "{s1}");
+    let mean = s1["mean_sub_iterations"].as_f64().unwrap();
+    assert!(mean > 1.0 && mean < 5.0, "{mean}");
+}

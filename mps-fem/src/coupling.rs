@@ -53,6 +53,11 @@ pub struct Boundary {
     pub moment: Vector3<f64>,
     /// Largest boundary-particle speed after the last structural step.
     pub max_speed: f64,
+    /// The measured fluid force of the two structural steps before the
+    /// last, and how many steps in a row it has flipped (see
+    /// [`Boundary::force_flips`]).
+    pub force_history: [Vector3<f64>; 2],
+    pub flips: u32,
     /// Mean wall pressure (Pa) of the last structural step, over the wall
     /// particles with p > 0.
     pub mean_pressure: f64,
@@ -190,6 +195,26 @@ fn rectangle(
             "thickness",
             "solids (SFBI) have no boundary particles in this version".into(),
         )),
+    }
+}
+
+impl Boundary {
+    /// The added-mass signature of the weak coupling: the measured fluid
+    /// force flipping back and forth from one structural step to the next
+    /// by more than half of `scale` (the body's weight, or the force
+    /// itself if larger). Call once per structural step after the loads
+    /// are measured; returns the number of flips in a row.
+    pub fn force_flips(&mut self, scale: f64) -> u32 {
+        let [f1, f2] = self.force_history;
+        let (d1, d0) = (self.force - f1, f1 - f2);
+        let big = d1.norm() > 0.5 * scale.max(self.force.norm());
+        self.flips = if big && d1.dot(&d0) < 0.0 {
+            self.flips + 1
+        } else {
+            0
+        };
+        self.force_history = [self.force, f1];
+        self.flips
     }
 }
 
@@ -389,6 +414,8 @@ pub fn attach<const D: usize>(
             force: Vector3::zeros(),
             moment: Vector3::zeros(),
             max_speed: 0.0,
+            force_history: [Vector3::zeros(); 2],
+            flips: 0,
             mean_pressure: 0.0,
             used: None,
         });

@@ -427,6 +427,22 @@ impl<const D: usize> Simulation<D> {
         let g = coupling_gravity(&fluid.params.gravity);
         for b in &mut self.bodies {
             let external = coupling::fluid_loads(b, dim, dp, rho, g, c.face_pressure, c.relaxation);
+            let weight = b.rigid.mass * g.norm();
+            let flips = b.boundary.as_mut().map_or(0, |bd| bd.force_flips(weight));
+            // Three flips in a row: warn once per episode.
+            if c.growth_warning > 0.0 && flips == 3 {
+                c.warning_count += 1;
+                if c.warnings.len() < 20 {
+                    c.warnings.push(format!(
+                        "warning: t = {:.6} s: body `{}`: the fluid force flips back and forth by more than half \
+                         the body's weight from one structural step to the next: the added-mass instability of \
+                         the weak coupling (a light structure); set [coupling] iterations = 10 (sub-iterations) \
+                         or relaxation = 0.1",
+                        t0 + dts,
+                        b.name
+                    ));
+                }
+            }
             let before = b.boundary.as_ref().map_or(0.0, |bd| bd.max_speed);
             b.step(t0, dts, external)
                 .map_err(|e| StepError::Structure(e.to_string()))?;
@@ -443,7 +459,7 @@ impl<const D: usize> Simulation<D> {
                     c.warnings.push(format!(
                         "warning: t = {:.6} s: body `{}`: boundary speed grew from {before:.3e} to {after:.3e} m/s \
                          in one structural step (factor > {}): a possible added-mass instability of the \
-                         weak coupling; try a smaller dt or a heavier structure",
+                         weak coupling; try [coupling] iterations = 10 (sub-iterations) or relaxation = 0.1",
                         t0 + dts,
                         b.name,
                         c.growth_warning
