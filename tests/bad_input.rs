@@ -338,3 +338,68 @@ fn sub_iterations_with_substeps_are_refused() {
         "substeps = 1",
     );
 }
+
+/// A 3D tank of water with one body `body` (TOML lines of its table).
+fn water_3d(body: &str) -> String {
+    format!(
+        "[simulation]\ndimension = 3\ndp = 0.02\nend_time = 0.01\ndt = 0.001\noutput_interval = 0.01\n\n\
+         [tank]\nmin = [0.0, 0.0, 0.0]\nmax = [0.4, 0.4, 0.4]\n\n\
+         [[fluid_blocks]]\nmin = [0.0, 0.0, 0.0]\nmax = [0.4, 0.4, 0.2]\n\n[[bodies]]\n{body}\n"
+    )
+}
+
+const BOX_3D: &str = "name = \"box\"\nkind = \"rigid\"\nposition = [0.2, 0.2, 0.2]\nmass = 1.0\n\
+                      inertia = [0.01, 0.01, 0.01]\n";
+
+#[test]
+fn a_3d_box_boundary_passes_check() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = water_3d(&format!("{BOX_3D}boundary = {{ size = [0.1, 0.1, 0.08] }}"));
+    let (code, err) = mps_fem(&["check"], &text, dir.path());
+    assert_eq!(code, 0, "{err}");
+}
+
+#[test]
+fn a_3d_rigid_boundary_with_a_2d_size_is_refused() {
+    refused(
+        &water_3d(&format!("{BOX_3D}boundary = {{ size = [0.1, 0.1] }}")),
+        "bodies[0].boundary.size",
+        "size = [w, h, d]",
+    );
+}
+
+#[test]
+fn a_3d_boundary_too_thin_for_three_layers_is_refused() {
+    refused(
+        &water_3d(&format!("{BOX_3D}boundary = {{ size = [0.1, 0.1, 0.03] }}")),
+        "bodies[0].boundary",
+        "at least 3 across",
+    );
+}
+
+#[test]
+fn a_3d_beam_boundary_without_width_is_refused() {
+    let beam = "name = \"plate\"\nkind = \"beam\"\nmotion = \"fixed\"\nposition = [0.0, 0.2, 0.1]\n\
+                constraints = \"clamped-ends\"\nboundary = { thickness = 0.1 }\n\n[bodies.beam]\n\
+                length = 0.4\nelements = 10\narea = 0.01\nsecond_moment = 8.3e-6\ndensity = 7850.0\n\
+                youngs_modulus = 2.1e11\n";
+    refused(
+        &water_3d(beam),
+        "bodies[0].boundary.width",
+        "`width` (y) x `thickness` (z)",
+    );
+}
+
+#[test]
+fn a_solid_boundary_with_a_thickness_is_refused() {
+    let solid =
+        "name = \"plate\"\nkind = \"solid\"\nmotion = \"fixed\"\nposition = [0.0, 0.0, 0.1]\n\
+                 constraints = \"clamped-ends\"\nboundary = { thickness = 0.1 }\n\n[bodies.solid]\n\
+                 min = [0.0, 0.0, 0.0]\nmax = [0.4, 0.4, 0.1]\ncells = [4, 4, 2]\n\
+                 youngs_modulus = 1e9\npoisson_ratio = 0.3\ndensity = 1000.0\n";
+    refused(
+        &water_3d(solid),
+        "bodies[0].boundary.thickness",
+        "boundary = {}",
+    );
+}

@@ -696,14 +696,6 @@ impl Case {
                 "must be at least 1 (fluid steps per structural step)".into(),
             ));
         }
-        if !self.bodies.is_empty() && s.dimension != 2 {
-            if let Some(k) = self.bodies.iter().position(|b| b.boundary.is_some()) {
-                return Err(err(
-                    &format!("bodies[{k}].boundary"),
-                    "boundary particles are generated in 2D only in this version".into(),
-                ));
-            }
-        }
         let dp =
             match s.dp {
                 Some(dp) => dp,

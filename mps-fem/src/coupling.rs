@@ -1,28 +1,43 @@
 //! Fluid-structure coupling (Sections 2.3-2.4): the bodies' boundary
 //! particles and the conventional serial staggered scheme (Fig. 3).
 //!
-//! A body with `boundary` carries a rectangle of lattice particles (2D):
-//! the outer layer wall (in the pressure Poisson equation), the inner
-//! layers dummy (number density, extrapolated pressure). Over k fluid steps
-//! the wall particles' pressure is averaged (Eq. 23); each wall particle
-//! then pushes on the body with p dp^(D-1) along the inward normal of its
-//! nearest face (Eq. 24). A beam's particles are grouped by section, each
-//! group tied to its nearest node (grouping exchange, Fig. 4): the group's
-//! resultant force and moment about the node load that node, and the group
-//! moves rigidly with the node's translation and rotation. A rigid body's
-//! particles give the total force and moment about the cg (Eqs. 19-20) and
-//! move with the rigid kinematics.
+//! A body with `boundary` carries a box of lattice particles (a rectangle
+//! in 2D, one code path for both): the outer layer wall (in the pressure
+//! Poisson equation), the inner layers dummy (number density, extrapolated
+//! pressure). Over k fluid steps the wall particles' pressure is averaged
+//! (Eq. 23); each wall particle then pushes on the body with p dp^(D-1)
+//! along the inward normal of its nearest face (Eq. 24). A beam's particles
+//! are grouped by section, each group tied to its nearest node (grouping
+//! exchange, Fig. 4): the group's resultant force and moment about the node
+//! load that node, and the group moves rigidly with the node's translation
+//! and rotation (a rotation vector in 3D). A solid's particles each know
+//! their host hexahedron and natural coordinates (SFBI): the force goes to
+//! the element's 8 nodes as N_a f, and the particle moves to
+//! sum N_a (r0_a + u_a), its normal the undeformed face's turned with the
+//! frame. A rigid
+//! body's particles give the total force and moment about the cg (Eqs.
+//! 19-20) and move with the rigid kinematics.
 
-use crate::body::Body;
+use crate::body::{Body, ElasticModel};
 use crate::case::{BodyKind, BodySpec, CaseError};
 use crate::fluid::Fluid;
+use crate::hexahedron::shape_functions;
 use crate::particles::{Kind, NO_BODY, NO_WALL};
 use crate::vector::Vector;
 use nalgebra::{Matrix3, Vector3};
 use std::path::Path;
 
-/// Marks a rigid body's particle (no beam node).
-pub const NO_NODE: u32 = u32::MAX;
+/// What a boundary particle moves with and loads.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Host {
+    /// The rigid frame (rigid bodies): Eqs. 19-20 about the cg.
+    Frame,
+    /// A beam node: its section group (grouping exchange, Fig. 4).
+    Node(u32),
+    /// A hexahedron and the particle's natural coordinates xi in
+    /// [-1, 1]^3 (SFBI): loads spread by N_a(xi), motion interpolated.
+    Element(u32, [f64; 3]),
+}
 
 /// One boundary particle of a body.
 #[derive(Clone, Debug)]
@@ -31,12 +46,11 @@ pub struct BoundaryParticle {
     pub id: u32,
     /// Wall (carries pressure to the body) or dummy.
     pub wall: bool,
-    /// The beam node of its section group; [`NO_NODE`] on a rigid body.
-    pub node: u32,
-    /// Body frame: the offset from the node's undeformed position (beams)
-    /// or the position relative to the cg (rigid bodies).
+    pub host: Host,
+    /// Body frame: the offset from the node's undeformed position
+    /// ([`Host::Node`]) or the undeformed position relative to the cg.
     pub offset: Vector3<f64>,
-    /// Inward normal of the nearest face, body frame.
+    /// Inward normal of the nearest face, body frame (undeformed).
     pub normal: Vector3<f64>,
     /// Sum of the pressures over the fluid steps of this structural step.
     pub pressure_sum: f64,
@@ -128,78 +142,162 @@ fn rot_z(theta: f64) -> Matrix3<f64> {
     Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
 }
 
-/// The rectangle (body frame, relative to the cg) a body's boundary fills:
-/// (centre, half sizes).
-fn rectangle(
+/// The box (body frame) a body's boundary fills: its centre relative to
+/// the cg and half sizes; in 2D only x and y count (the z half size is 0).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BoundaryBox {
+    pub centre: Vector3<f64>,
+    pub half: Vector3<f64>,
+}
+
+impl BoundaryBox {
+    /// Whether body-frame point `r` lies within `tol` of the box (first
+    /// `dim` axes).
+    fn holds(&self, r: &Vector3<f64>, dim: usize, tol: f64) -> bool {
+        (0..dim).all(|a| (r[a] - self.centre[a]).abs() < self.half[a] + tol)
+    }
+}
+
+/// The box a body's `boundary` names, body frame (README, "Fluid-structure
+/// coupling"): a rigid body's `size` about the cg; a beam's length times
+/// `thickness` (2D; 3D: times `width` along y, `thickness` along z)
+/// centred on its axis; a solid's hexahedron block.
+fn boundary_box(
     spec: &BodySpec,
     body: &Body,
     k: usize,
+    dim: usize,
     path: &Path,
-) -> Result<(Vector3<f64>, [f64; 2]), CaseError> {
+) -> Result<BoundaryBox, CaseError> {
     let b = spec.boundary.as_ref().expect("a boundary");
     let err = |f: &str, m: String| CaseError {
         file: path.to_owned(),
         field: format!("bodies[{k}].boundary.{f}"),
         message: format!("body `{}`: {m}", spec.name),
     };
+    let given = [
+        ("size", b.size.is_some()),
+        ("thickness", b.thickness.is_some()),
+        ("width", b.width.is_some()),
+    ];
+    // The one allowed set of fields per kind and dimension.
+    let (allowed, fix): (&[&str], String) = match (spec.kind, dim) {
+        (BodyKind::Rigid, 2) => (&["size"], "a rigid body's boundary is a rectangle about the cg: give `size = [w, h]`".into()),
+        (BodyKind::Rigid, _) => (&["size"], "a rigid body's boundary is a box about the cg: give `size = [w, h, d]` (body x, y, z)".into()),
+        (BodyKind::Beam, 2) => (&["thickness"], "a 2D beam's boundary is its length times `thickness`: give `thickness` only".into()),
+        (BodyKind::Beam, _) => (&["thickness", "width"], "a 3D beam's boundary is a box of its length x `width` (y) x `thickness` (z): give both".into()),
+        (BodyKind::Solid, _) => (&[], "a solid's boundary is its hexahedron block: write `boundary = {}`".into()),
+    };
+    if let Some((f, _)) = given.iter().find(|(f, g)| *g && !allowed.contains(f)) {
+        return Err(err(f, fix));
+    }
+    let positive = |f: &str, v: Option<f64>| match v {
+        Some(t) if t.is_finite() && t > 0.0 => Ok(t),
+        _ => Err(err(
+            f,
+            format!("missing or not a positive length (m): {fix}"),
+        )),
+    };
     match spec.kind {
-        BodyKind::Beam => {
-            if b.size.is_some() {
-                return Err(err(
-                    "size",
-                    "a beam's boundary is its length times `thickness`: give `thickness` only"
-                        .into(),
-                ));
-            }
-            let t = match b.thickness {
-                Some(t) if t.is_finite() && t > 0.0 => t,
-                _ => {
-                    return Err(err(
-                        "thickness",
-                        "missing or not positive: give the plate's thickness (m)".into(),
-                    ))
+        BodyKind::Rigid => match b.size.as_deref() {
+            Some(s) if s.len() == dim && s.iter().all(|x| x.is_finite() && *x > 0.0) => {
+                let mut half = Vector3::zeros();
+                for a in 0..dim {
+                    half[a] = 0.5 * s[a];
                 }
+                Ok(BoundaryBox {
+                    centre: Vector3::zeros(),
+                    half,
+                })
+            }
+            _ => Err(err(
+                "size",
+                format!("must be {dim} positive lengths (m), body axes centred on the cg: {fix}"),
+            )),
+        },
+        BodyKind::Beam => {
+            let t = positive("thickness", b.thickness)?;
+            let w = if dim == 3 {
+                positive("width", b.width)?
+            } else {
+                0.0
             };
             let e = body.elastic.as_ref().expect("a beam body is elastic");
-            let n = e.model.n_nodes();
-            let xs: Vec<f64> = (0..n).map(|i| e.r0[i].x).collect();
+            let xs: Vec<f64> = e.r0.iter().map(|r| r.x).collect();
             let lo = xs.iter().cloned().fold(f64::INFINITY, f64::min);
             let hi = xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-            // The beam axis: model y = 0, i.e. body y = model_origin.y.
-            let c = Vector3::new(0.5 * (lo + hi), body.model_origin.y, 0.0);
-            Ok((c, [0.5 * (hi - lo), 0.5 * t]))
+            // The beam axis: model y = z = 0, i.e. body (y, z) = model_origin's.
+            let o = body.model_origin;
+            let (centre, half) = if dim == 2 {
+                (
+                    Vector3::new(0.5 * (lo + hi), o.y, 0.0),
+                    Vector3::new(0.5 * (hi - lo), 0.5 * t, 0.0),
+                )
+            } else {
+                (
+                    Vector3::new(0.5 * (lo + hi), o.y, o.z),
+                    Vector3::new(0.5 * (hi - lo), 0.5 * w, 0.5 * t),
+                )
+            };
+            Ok(BoundaryBox { centre, half })
         }
-        BodyKind::Rigid => {
-            if b.thickness.is_some() {
-                return Err(err(
-                    "thickness",
-                    "a rigid body's boundary is a rectangle: give `size = [w, h]`".into(),
-                ));
-            }
-            match b.size.as_deref() {
-                Some([w, h]) if *w > 0.0 && *h > 0.0 && w.is_finite() && h.is_finite() => {
-                    Ok((Vector3::zeros(), [0.5 * w, 0.5 * h]))
-                }
-                _ => Err(err(
-                    "size",
-                    "must be [w, h] (m), both positive, body axes centred on the cg".into(),
-                )),
-            }
+        BodyKind::Solid => {
+            let e = body.elastic.as_ref().expect("a solid body is elastic");
+            let lo =
+                e.r0.iter()
+                    .fold(Vector3::repeat(f64::INFINITY), |m, r| m.inf(r));
+            let hi =
+                e.r0.iter()
+                    .fold(Vector3::repeat(f64::NEG_INFINITY), |m, r| m.sup(r));
+            Ok(BoundaryBox {
+                centre: 0.5 * (lo + hi),
+                half: 0.5 * (hi - lo),
+            })
         }
-        BodyKind::Solid => Err(err(
-            "thickness",
-            "solids (SFBI) have no boundary particles in this version".into(),
-        )),
     }
 }
 
-/// A placed body rectangle: the body's position and rotation, the
-/// rectangle's centre (body frame) and half sizes.
-type Placed = (Vector3<f64>, Matrix3<f64>, Vector3<f64>, [f64; 2]);
+/// The nearest face of lattice cell `idx` in a box of `n` cells per axis
+/// (first `dim` axes): (axis, on the low side). Ties go to the later axis
+/// (a plate's wetted faces across its thickness: y in 2D, z in 3D).
+fn nearest_face(idx: [i64; 3], n: [i64; 3], dim: usize) -> (usize, bool) {
+    let mut best = (0, i64::MAX);
+    for a in 0..dim {
+        let d = idx[a].min(n[a] - 1 - idx[a]);
+        if d <= best.1 {
+            best = (a, d);
+        }
+    }
+    let a = best.0;
+    (a, 2 * idx[a] < n[a] - 1)
+}
+
+/// Where a lattice cell of a body's box is tied to the structure: the rigid
+/// frame, the nearest beam node along the axis (grouping exchange) or the
+/// host hexahedron (SFBI); with the offset [`BoundaryParticle::offset`].
+fn host_of(body: &Body, r: &Vector3<f64>, dp: f64) -> (Host, Vector3<f64>) {
+    let Some(e) = &body.elastic else {
+        return (Host::Frame, *r);
+    };
+    match &e.model {
+        ElasticModel::Beam(_) => {
+            let best = (0..e.r0.len())
+                .min_by(|&a, &b| (e.r0[a].x - r.x).abs().total_cmp(&(e.r0[b].x - r.x).abs()))
+                .unwrap_or(0);
+            (Host::Node(best as u32), r - e.r0[best])
+        }
+        ElasticModel::Solid(s) => {
+            // Model coordinates: body frame minus the model origin.
+            let m = r - body.model_origin;
+            let (el, xi) = s.mesh.locate([m.x, m.y, m.z], dp).unwrap_or((0, [0.0; 3]));
+            (Host::Element(el as u32, xi), *r)
+        }
+    }
+}
 
 /// Places each body's boundary particles in the fluid's particle set:
 /// fluid, tank walls and dummies within half a spacing of a body's
-/// rectangle are removed first, then the body's lattice particles added.
+/// box are removed first, then the body's lattice particles added.
 pub fn attach<const D: usize>(
     fluid: &mut Fluid<D>,
     bodies: &mut [Body],
@@ -207,163 +305,124 @@ pub fn attach<const D: usize>(
     dp: f64,
     path: &Path,
 ) -> Result<(), CaseError> {
-    let mut rects = Vec::new();
+    let mut boxes = Vec::new();
     for (k, (spec, body)) in specs.iter().zip(bodies.iter()).enumerate() {
         if spec.boundary.is_some() {
-            let (c, h) = rectangle(spec, body, k, path)?;
-            let cells = [
-                (2.0 * h[0] / dp).round() as i64,
-                (2.0 * h[1] / dp).round() as i64,
-            ];
-            if cells[0] < 3 || cells[1] < 3 {
+            let bx = boundary_box(spec, body, k, D, path)?;
+            let cells: [i64; 3] = std::array::from_fn(|a| {
+                if a < D {
+                    (2.0 * bx.half[a] / dp).round() as i64
+                } else {
+                    1
+                }
+            });
+            if cells[..D].iter().any(|&c| c < 3) {
+                let sizes: Vec<String> =
+                    (0..D).map(|a| format!("{:.4}", 2.0 * bx.half[a])).collect();
+                let counts: Vec<String> = cells[..D].iter().map(|c| c.to_string()).collect();
                 return Err(CaseError {
                     file: path.to_owned(),
                     field: format!("bodies[{k}].boundary"),
                     message: format!(
-                        "body `{}`: the rectangle {:.4} x {:.4} m holds {} x {} particles at dp = {dp}; \
+                        "body `{}`: the box {} m holds {} particles at dp = {dp}; \
                          at least 3 across are needed (a wall layer on each side and a dummy between)",
                         spec.name,
-                        2.0 * h[0],
-                        2.0 * h[1],
-                        cells[0],
-                        cells[1]
+                        sizes.join(" x "),
+                        counts.join(" x "),
                     ),
                 });
             }
-            rects.push((k, c, h, cells));
+            boxes.push((k, bx, cells));
         }
     }
-    if rects.is_empty() {
+    if boxes.is_empty() {
         return Ok(());
     }
     // Remove what overlaps a body.
     let p = &mut fluid.particles;
     let tol = 0.5 * dp * (1.0 - 1e-3);
-    let inside = |x: &Vector3<f64>, body: &Body, c: &Vector3<f64>, h: &[f64; 2]| {
-        let r = body.rigid.rotation().transpose() * (x - body.rigid.position) - c;
-        r.x.abs() < h[0] + tol && r.y.abs() < h[1] + tol
+    // Placed boxes: the body's position and rotation, the box.
+    let placed: Vec<(Vector3<f64>, Matrix3<f64>, BoundaryBox)> = boxes
+        .iter()
+        .map(|(k, bx, _)| (bodies[*k].rigid.position, bodies[*k].rigid.rotation(), *bx))
+        .collect();
+    let inside = |x: &Vector3<f64>, (pos, rot, bx): &(Vector3<f64>, Matrix3<f64>, BoundaryBox)| {
+        bx.holds(&(rot.transpose() * (x - pos)), D, tol)
     };
     let keep: Vec<bool> = p
         .pos
         .iter()
         .map(|x| {
             let x3 = to3(x);
-            !rects
-                .iter()
-                .any(|(k, c, h, _)| inside(&x3, &bodies[*k], c, h))
+            !placed.iter().any(|pl| inside(&x3, pl))
         })
         .collect();
     p.retain(&keep);
-    // Where two bodies' rectangles overlap (the wedge's keel), the earlier
+    // Where two bodies' boxes overlap (the wedge's keel), the earlier
     // body keeps its particles: coincident particles would make the
     // kernel infinite.
-    let placed: Vec<Placed> = rects
-        .iter()
-        .map(|(k, c, h, _)| {
-            let b = &bodies[*k];
-            (b.rigid.position, b.rigid.rotation(), *c, *h)
-        })
-        .collect();
-    for (n_rect, (k, c, h, cells)) in rects.into_iter().enumerate() {
-        let taken = |x: &Vector3<f64>| {
-            placed[..n_rect].iter().any(|(pos, rot, c, h)| {
-                let r = rot.transpose() * (x - pos) - c;
-                r.x.abs() < h[0] + tol && r.y.abs() < h[1] + tol
-            })
-        };
+    for (n_box, (k, bx, n)) in boxes.into_iter().enumerate() {
+        let taken = |x: &Vector3<f64>| placed[..n_box].iter().any(|pl| inside(x, pl));
         let body = &mut bodies[k];
-        let (nx, ny) = (cells[0], cells[1]);
-        // Lattice of the rectangle: spacing dp, cell centres.
-        let sx = 2.0 * h[0] / nx as f64;
-        let sy = 2.0 * h[1] / ny as f64;
-        let local = |i: i64, j: i64| {
-            c + Vector3::new(
-                -h[0] + (i as f64 + 0.5) * sx,
-                -h[1] + (j as f64 + 0.5) * sy,
-                0.0,
-            )
-        };
-        // The nearest face of cell (i, j): (along y?, low side?); ties go
-        // to the faces across the thickness (a plate's wetted faces).
-        let face = |i: i64, j: i64| {
-            let dx = i.min(nx - 1 - i);
-            let dy = j.min(ny - 1 - j);
-            if dy <= dx {
-                (true, 2 * j < ny - 1)
-            } else {
-                (false, 2 * i < nx - 1)
+        // Lattice of the box: cell centres, spacing about dp.
+        let local = |idx: [i64; 3]| {
+            let mut r = bx.centre;
+            for a in 0..D {
+                let s = 2.0 * bx.half[a] / n[a] as f64;
+                r[a] += -bx.half[a] + (idx[a] as f64 + 0.5) * s;
             }
-        };
-        let nodes: Vec<Vector3<f64>> = match &body.elastic {
-            Some(e) => e.r0.clone(),
-            None => Vec::new(),
+            r
         };
         let mut list = Vec::new();
         let mut cell_of = Vec::new();
         let mut wall_id = std::collections::HashMap::new();
         let first = p.len();
-        for j in 0..ny {
-            for i in 0..nx {
-                let wall = i == 0 || j == 0 || i == nx - 1 || j == ny - 1;
-                let r = local(i, j);
-                if taken(&body.rigid.to_global(&r)) {
-                    continue;
+        for kz in 0..n[2] {
+            for j in 0..n[1] {
+                for i in 0..n[0] {
+                    let idx = [i, j, kz];
+                    let wall = (0..D).any(|a| idx[a] == 0 || idx[a] == n[a] - 1);
+                    let r = local(idx);
+                    if taken(&body.rigid.to_global(&r)) {
+                        continue;
+                    }
+                    let (axis, low) = nearest_face(idx, n, D);
+                    let mut normal = Vector3::zeros();
+                    normal[axis] = if low { 1.0 } else { -1.0 };
+                    let (host, offset) = host_of(body, &r, dp);
+                    let x = body.rigid.to_global(&r);
+                    let v = body.rigid.velocity_at(&r);
+                    let id = p.len() as u32;
+                    p.push(
+                        if wall { Kind::Wall } else { Kind::Dummy },
+                        from3::<D>(&x),
+                        from3::<D>(&v),
+                    );
+                    *p.body.last_mut().unwrap() = k as u32;
+                    if wall {
+                        wall_id.insert(idx, id);
+                    }
+                    cell_of.push(idx);
+                    list.push(BoundaryParticle {
+                        id,
+                        wall,
+                        host,
+                        offset,
+                        normal,
+                        pressure_sum: 0.0,
+                    });
                 }
-                let (along_y, low) = face(i, j);
-                let normal = match (along_y, low) {
-                    (true, true) => Vector3::y(),
-                    (true, false) => -Vector3::y(),
-                    (false, true) => Vector3::x(),
-                    (false, false) => -Vector3::x(),
-                };
-                let (node, offset) = if nodes.is_empty() {
-                    (NO_NODE, r)
-                } else {
-                    let best = (0..nodes.len())
-                        .min_by(|&a, &b| {
-                            (nodes[a].x - r.x)
-                                .abs()
-                                .total_cmp(&(nodes[b].x - r.x).abs())
-                        })
-                        .unwrap_or(0);
-                    (best as u32, r - nodes[best])
-                };
-                let x = body.rigid.to_global(&r);
-                let v = body.rigid.velocity_at(&r);
-                let id = p.len() as u32;
-                p.push(
-                    if wall { Kind::Wall } else { Kind::Dummy },
-                    from3::<D>(&x),
-                    from3::<D>(&v),
-                );
-                *p.body.last_mut().unwrap() = k as u32;
-                if wall {
-                    wall_id.insert((i, j), id);
-                }
-                cell_of.push((i, j));
-                list.push(BoundaryParticle {
-                    id,
-                    wall,
-                    node,
-                    offset,
-                    normal,
-                    pressure_sum: 0.0,
-                });
             }
         }
         // Dummies take their pressure from the wall particle of the nearest face.
-        for (n, bp) in list.iter().enumerate() {
+        for (m, bp) in list.iter().enumerate() {
             if bp.wall {
                 continue;
             }
-            let (i, j) = cell_of[n];
-            let w = match face(i, j) {
-                (true, true) => (i, 0),
-                (true, false) => (i, ny - 1),
-                (false, true) => (0, j),
-                (false, false) => (nx - 1, j),
-            };
-            p.wall_ref[first + n] = wall_id.get(&w).copied().unwrap_or(NO_WALL);
+            let mut w = cell_of[m];
+            let (axis, low) = nearest_face(w, n, D);
+            w[axis] = if low { 0 } else { n[axis] - 1 };
+            p.wall_ref[first + m] = wall_id.get(&w).copied().unwrap_or(NO_WALL);
         }
         let probes = probe_particles(&specs[k], body, &list, dp, k, path)?;
         body.boundary = Some(Boundary {
@@ -393,8 +452,8 @@ fn probe_particles(
     k: usize,
     path: &Path,
 ) -> Result<Vec<(String, Vec<usize>)>, CaseError> {
-    let rest = |bp: &BoundaryParticle| match &body.elastic {
-        Some(e) if bp.node != NO_NODE => e.r0[bp.node as usize] + bp.offset,
+    let rest = |bp: &BoundaryParticle| match (&body.elastic, &bp.host) {
+        (Some(e), Host::Node(i)) => e.r0[*i as usize] + bp.offset,
         _ => bp.offset,
     };
     let mut out = Vec::new();
@@ -475,9 +534,18 @@ fn placement(
     u: Option<&[f64]>,
 ) -> (Vector3<f64>, Matrix3<f64>, Vector3<f64>) {
     let a = body.rigid.rotation();
-    match (&body.elastic, u) {
-        (Some(e), Some(u)) if bp.node != NO_NODE => {
-            let i = bp.node as usize;
+    match (&body.elastic, u, &bp.host) {
+        (Some(e), Some(u), Host::Element(el, xi)) => {
+            let ElasticModel::Solid(s) = &e.model else {
+                unreachable!("element hosts are on solids")
+            };
+            let r = sfbi_position(&s.mesh.elements[*el as usize], *xi, &e.r0, u);
+            let x = body.rigid.to_global(&r);
+            // The undeformed face normal, turned with the frame only.
+            (x, a, x)
+        }
+        (Some(e), Some(u), Host::Node(i)) => {
+            let i = *i as usize;
             let (d, r) = body.node_motion(i, u);
             let rot = if e.model.dim() == 2 {
                 rot_z(r[2])
@@ -490,6 +558,32 @@ fn placement(
         }
         _ => (body.rigid.to_global(&bp.offset), a, body.rigid.position),
     }
+}
+
+/// SFBI: the body-frame position of natural point `xi` of the hexahedron
+/// with nodes `el`: sum N_a(xi) (r0_a + u_a), r0 the nodes' undeformed
+/// body-frame positions, u the solid's displacements (3 per node).
+/// Trilinear interpolation reproduces any affine field, so a rigid
+/// translation or rotation of the nodes moves the point rigidly.
+pub fn sfbi_position(
+    el: &[usize; 8],
+    xi: [f64; 3],
+    r0: &[Vector3<f64>],
+    u: &[f64],
+) -> Vector3<f64> {
+    let n = shape_functions(xi);
+    el.iter().zip(n).fold(Vector3::zeros(), |x, (&a, na)| {
+        x + na * (r0[a] + Vector3::new(u[3 * a], u[3 * a + 1], u[3 * a + 2]))
+    })
+}
+
+/// SFBI: a force `f` acting at natural point `xi` of the hexahedron with
+/// nodes `el`, as nodal forces N_a(xi) f. They sum to f (sum N_a = 1) and,
+/// the element being isoparametric (x = sum N_a x_a), their moment about
+/// any point is that of f applied at x.
+pub fn sfbi_spread(el: &[usize; 8], xi: [f64; 3], f: Vector3<f64>) -> [(usize, Vector3<f64>); 8] {
+    let n = shape_functions(xi);
+    std::array::from_fn(|a| (el[a], n[a] * f))
 }
 
 /// The fluid's loads on one body over a structural step: the total force
@@ -578,10 +672,20 @@ pub fn measure_loads(
         let f = n_in * (p * area);
         ft += f;
         mt += (x - body.rigid.position).cross(&f);
-        if bp.node != NO_NODE {
-            let i = bp.node as usize;
-            nodal[i].0 += f;
-            nodal[i].1 += (x - xn).cross(&f);
+        match &bp.host {
+            Host::Frame => {}
+            Host::Node(i) => {
+                let i = *i as usize;
+                nodal[i].0 += f;
+                nodal[i].1 += (x - xn).cross(&f);
+            }
+            Host::Element(el, xi) => {
+                if let Some(ElasticModel::Solid(s)) = body.elastic.as_ref().map(|e| &e.model) {
+                    for (a, fa) in sfbi_spread(&s.mesh.elements[*el as usize], *xi, f) {
+                        nodal[a].0 += fa;
+                    }
+                }
+            }
         }
     }
     let bd = body.boundary.as_mut().expect("a boundary");
@@ -643,7 +747,7 @@ pub fn fluid_loads(
 
 /// Moves a body's boundary particles to its new state; velocities are the
 /// rigid kinematics (rigid bodies) or the displacement over the structural
-/// step `dt` (beams). Returns the largest speed.
+/// step `dt` (beams, solids). Returns the largest speed.
 pub fn move_boundary<const D: usize>(fluid: &mut Fluid<D>, body: &mut Body, dt: f64) -> f64 {
     let Some(bd) = &body.boundary else {
         return 0.0;
@@ -667,4 +771,108 @@ pub fn move_boundary<const D: usize>(fluid: &mut Fluid<D>, body: &mut Body, dt: 
         bd.max_speed = vmax;
     }
     vmax
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::hexahedron::HexMesh;
+    use nalgebra::Rotation3;
+
+    /// A distorted hexahedron (VTK order), nodes 0-7.
+    fn skewed() -> (Vec<Vector3<f64>>, [usize; 8]) {
+        let x = [
+            [0.0, 0.0, 0.0],
+            [1.2, 0.1, -0.1],
+            [1.1, 0.9, 0.05],
+            [-0.1, 1.0, 0.0],
+            [0.05, -0.1, 0.8],
+            [1.0, 0.0, 1.1],
+            [1.3, 1.2, 0.9],
+            [0.0, 0.95, 1.0],
+        ];
+        (
+            x.iter().map(|p| Vector3::from(*p)).collect(),
+            [0, 1, 2, 3, 4, 5, 6, 7],
+        )
+    }
+
+    /// SFBI's force spreading: the nodal forces N_a f sum to f and their
+    /// moment about the origin is x x f. Both hold exactly in exact
+    /// arithmetic (sum N_a = 1, x = sum N_a x_a): tolerance 1e-12
+    /// relative, rounding.
+    #[test]
+    fn sfbi_spreads_a_force_keeping_its_resultant_and_moment() {
+        let (x, el) = skewed();
+        let f = Vector3::new(1.5, -2.0, 0.7);
+        for xi in [
+            [0.3, -0.7, 0.55],
+            [-1.0, 1.0, -1.0],
+            [0.0, 0.0, 0.0],
+            [0.9, 0.2, -0.4],
+        ] {
+            let p = sfbi_position(&el, xi, &x, &[0.0; 24]);
+            let spread = sfbi_spread(&el, xi, f);
+            let sum = spread.iter().fold(Vector3::zeros(), |s, (_, fa)| s + fa);
+            let moment = spread
+                .iter()
+                .fold(Vector3::zeros(), |m, (a, fa)| m + x[*a].cross(fa));
+            assert!((sum - f).norm() < 1e-12 * f.norm(), "{sum} vs {f}");
+            let m = p.cross(&f);
+            assert!(
+                (moment - m).norm() < 1e-12 * p.norm() * f.norm(),
+                "{moment} vs {m}"
+            );
+        }
+    }
+
+    /// SFBI's interpolation of a rigid motion of the nodes, u_a = t + (R -
+    /// I) x_a with a finite rotation R, moves every point rigidly: the
+    /// trilinear shape functions reproduce affine fields exactly
+    /// (tolerance 1e-12, rounding).
+    #[test]
+    fn sfbi_interpolation_reproduces_a_rigid_translation_and_rotation() {
+        let (x, el) = skewed();
+        let t = Vector3::new(0.2, -0.5, 1.0);
+        let r = Rotation3::new(Vector3::new(0.3, -0.2, 0.5));
+        let u: Vec<f64> = x
+            .iter()
+            .flat_map(|p| (t + r * p - p).iter().copied().collect::<Vec<_>>())
+            .collect();
+        for xi in [[0.3, -0.7, 0.55], [1.0, 1.0, 1.0], [-0.25, 0.6, 0.0]] {
+            let p0 = sfbi_position(&el, xi, &x, &[0.0; 24]);
+            let p1 = sfbi_position(&el, xi, &x, &u);
+            assert!((p1 - (t + r * p0)).norm() < 1e-12, "{p1} vs {}", t + r * p0);
+        }
+    }
+
+    /// `HexMesh::locate` inverts the trilinear map: the point it finds
+    /// interpolates back to the one asked for (1e-12), with xi in [-1, 1]^3.
+    #[test]
+    fn locate_finds_the_host_element_and_natural_coordinates() {
+        let mesh = HexMesh::block([0.0, 0.0, 0.0], [1.0, 0.4, 0.1], [5, 2, 2]);
+        let r0: Vec<Vector3<f64>> = mesh.nodes.iter().map(|p| Vector3::from(*p)).collect();
+        let u = vec![0.0; 3 * r0.len()];
+        for q in [
+            [0.123, 0.31, 0.07],
+            [0.005, 0.005, 0.005],
+            [0.999, 0.2, 0.05],
+        ] {
+            let (e, xi) = mesh.locate(q, 1e-3).unwrap();
+            assert!(xi.iter().all(|v| v.abs() <= 1.0 + 1e-9), "{xi:?}");
+            let p = sfbi_position(&mesh.elements[e], xi, &r0, &u);
+            assert!((p - Vector3::from(q)).norm() < 1e-12, "{p} vs {q:?}");
+        }
+        assert!(mesh.locate([2.0, 0.0, 0.0], 1e-3).is_none());
+    }
+
+    /// The nearest face of a lattice cell; ties go to the later axis.
+    #[test]
+    fn nearest_face_prefers_the_later_axis_on_ties() {
+        assert_eq!(nearest_face([0, 0, 0], [5, 5, 5], 3), (2, true));
+        assert_eq!(nearest_face([0, 0, 0], [5, 5, 1], 2), (1, true));
+        assert_eq!(nearest_face([4, 2, 2], [5, 5, 5], 3), (0, false));
+        assert_eq!(nearest_face([2, 1, 3], [5, 5, 5], 3), (2, false));
+        assert_eq!(nearest_face([2, 1, 2], [5, 5, 5], 3), (1, true));
+    }
 }

@@ -257,6 +257,60 @@ impl HexMesh {
         Ok(())
     }
 
+    /// The element holding point `x` and its natural coordinates xi (the
+    /// inverse of x = sum N_a(xi) x_a, for SFBI): Newton from xi = 0 in each
+    /// element whose bounding box, grown by `tol`, holds x. The first
+    /// element with every |xi_j| <= 1 + 1e-9 wins; failing that, the one
+    /// with the smallest max |xi_j| (a point just outside the mesh, within
+    /// `tol`). `None` when no grown bounding box holds x.
+    pub fn locate(&self, x: [f64; 3], tol: f64) -> Option<(usize, [f64; 3])> {
+        let mut best: Option<(usize, [f64; 3], f64)> = None;
+        for e in 0..self.elements.len() {
+            let c = self.corners(e);
+            let outside = (0..3).any(|i| {
+                let lo = c.iter().map(|p| p[i]).fold(f64::INFINITY, f64::min);
+                let hi = c.iter().map(|p| p[i]).fold(f64::NEG_INFINITY, f64::max);
+                x[i] < lo - tol || x[i] > hi + tol
+            });
+            if outside {
+                continue;
+            }
+            let mut xi = [0.0; 3];
+            for _ in 0..20 {
+                let n = shape_functions(xi);
+                let dn = shape_derivatives(xi);
+                let mut r = nalgebra::Vector3::from(x);
+                let mut j = nalgebra::Matrix3::zeros();
+                for a in 0..8 {
+                    for i in 0..3 {
+                        r[i] -= n[a] * c[a][i];
+                        for k in 0..3 {
+                            j[(i, k)] += c[a][i] * dn[a][k];
+                        }
+                    }
+                }
+                let Some(d) = j.lu().solve(&r) else { break };
+                for k in 0..3 {
+                    xi[k] += d[k];
+                }
+                if d.norm() < 1e-13 {
+                    break;
+                }
+            }
+            let worst = xi.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            if !worst.is_finite() {
+                continue;
+            }
+            if worst <= 1.0 + 1e-9 {
+                return Some((e, xi));
+            }
+            if best.as_ref().is_none_or(|b| worst < b.2) {
+                best = Some((e, xi, worst));
+            }
+        }
+        best.map(|(e, xi, _)| (e, xi))
+    }
+
     /// The displacement v = N u (Eq. 22) at natural point `xi` of element
     /// `e`, from nodal displacements `u` (3 per node).
     pub fn interpolate(&self, e: usize, xi: [f64; 3], u: &[f64]) -> [f64; 3] {

@@ -208,8 +208,9 @@ pub struct BodySpec {
     /// Nodes written to nodes.csv, by name (`mps-fem run --all-nodes` for all).
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub output_nodes: BTreeMap<String, NodeRef>,
-    /// The body's boundary particles in the fluid (2D): a beam's rectangle
-    /// of its length and `thickness`, a rigid body's rectangle of `size`.
+    /// The body's boundary particles in the fluid: a box (a rectangle in
+    /// 2D) of `size` about a rigid body's cg, of a beam's length times
+    /// `thickness` (3D: times `width`), or a solid's hexahedron block.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub boundary: Option<BoundarySpec>,
     /// Pressure probes on the body's wetted surface, by name: points in
@@ -220,13 +221,17 @@ pub struct BodySpec {
     pub pressure_probes: BTreeMap<String, Vec<f64>>,
 }
 
-/// `boundary = { thickness = T }` (beams) or `boundary = { size = [w, h] }`
-/// (rigid bodies, centred on the cg, body axes).
+/// `boundary = { size = [w, h] }` / `{ size = [w, h, d] }` (rigid bodies,
+/// centred on the cg, body axes), `{ thickness = T }` (2D beams),
+/// `{ thickness = T, width = W }` (3D beams: W along y, T along z, centred
+/// on the axis) or `{}` (solids: the hexahedron block).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BoundarySpec {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub thickness: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub width: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub size: Option<Vec<f64>>,
 }
