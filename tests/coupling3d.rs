@@ -170,3 +170,40 @@ fn a_solid_plate_under_a_water_column_carries_rho_g_h() {
         "mid-span {uz:.3e} m"
     );
 }
+
+/// cases/hydrostatic-beam-3d.toml: the same floor as a 3D beam with the
+/// grouping exchange. Tolerances from issue 5, as the 2D plate: mid-span
+/// deflection within 5 % of -g (rho_f H + rho_s h) W L^4 / (384 E I) =
+/// -4.532e-7 m, the fluid's force within 3 % of rho g H L W = 588.6 N
+/// (means over t in [0.1, 0.3] s).
+#[test]
+fn a_3d_beam_floor_deflects_as_the_clamped_beam_formula() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = repo().join("cases/hydrostatic-beam-3d.toml");
+    let t0 = std::time::Instant::now();
+    assert_eq!(run_case(&case, dir.path(), |_| {}), Outcome::Finished);
+    println!("wall {:.1} s", t0.elapsed().as_secs_f64());
+    let expect = 1000.0 * 9.81 * 0.5 * 0.6 * 0.2;
+    let fz: Vec<f64> = body_rows(dir.path(), "plate")
+        .into_iter()
+        .filter(|r| r[0] >= 0.1)
+        .map(|r| r[15])
+        .collect();
+    let f = fz.iter().sum::<f64>() / fz.len() as f64;
+    let ferr = (-f - expect).abs() / expect;
+    let mid: Vec<f64> = node_series(dir.path(), "mid", 2)
+        .into_iter()
+        .filter(|p| p.0 >= 0.1)
+        .map(|p| p.1)
+        .collect();
+    let uz = mid.iter().sum::<f64>() / mid.len() as f64;
+    let w = -4.532e-7;
+    let err = (uz - w).abs() / w.abs();
+    println!(
+        "fluid force {f:.2} N vs -{expect:.1} N: {:.2} %; mid-span {uz:.4e} m vs {w:.4e} m: {:.2} %",
+        100.0 * ferr,
+        100.0 * err
+    );
+    assert!(ferr < 0.03, "force error {:.2} %", 100.0 * ferr);
+    assert!(err < 0.05, "deflection error {:.2} %", 100.0 * err);
+}
