@@ -155,3 +155,21 @@ pub fn windowed_peak(series: &[(f64, f64)], window: f64, t0: f64, t1: f64) -> (f
     }
     best
 }
+
+/// bodies.csv rows of one body, the name column left out: 2D t, x, y,
+/// theta, vx, vy, omega, fx, fy, m; 3D t, x, y, z, alpha, beta, theta, vx,
+/// vy, vz, wx, wy, wz, fx, fy, fz, mx, my, mz.
+pub fn body_rows(dir: &Path, name: &str) -> Vec<Vec<f64>> {
+    let text = std::fs::read_to_string(dir.join("bodies.csv")).unwrap();
+    text.lines()
+        .skip(1)
+        .filter(|l| l.split(',').nth(1) == Some(name))
+        .map(|l| {
+            l.split(',')
+                .enumerate()
+                .filter(|(i, _)| *i != 1)
+                .map(|(_, s)| s.parse::<f64>().unwrap())
+                .collect()
+        })
+        .collect()
+}

@@ -5,23 +5,6 @@ mod common;
 use common::*;
 use mps_fem::frame::Frame;
 use mps_fem::run::Outcome;
-use std::path::Path;
-
-/// bodies.csv rows of one body: t, x, y, theta, vx, vy, omega, fx, fy, m.
-fn body_rows(dir: &Path, name: &str) -> Vec<Vec<f64>> {
-    let text = std::fs::read_to_string(dir.join("bodies.csv")).unwrap();
-    text.lines()
-        .skip(1)
-        .filter(|l| l.split(',').nth(1) == Some(name))
-        .map(|l| {
-            l.split(',')
-                .enumerate()
-                .filter(|(i, _)| *i != 1)
-                .map(|(_, s)| s.parse::<f64>().unwrap())
-                .collect()
-        })
-        .collect()
-}
 
 /// Still-water level: mean over the given x ranges of the highest fluid
 /// particle per dp-wide column, plus dp/2 (the cell's top face).

@@ -7,24 +7,6 @@ mod common;
 use common::*;
 use mps_fem::frame::Frame;
 use mps_fem::run::Outcome;
-use std::path::Path;
-
-/// bodies.csv rows of one body (3D): t, x, y, z, alpha, beta, theta, vx,
-/// vy, vz, wx, wy, wz, fx, fy, fz, mx, my, mz.
-fn body_rows(dir: &Path, name: &str) -> Vec<Vec<f64>> {
-    let text = std::fs::read_to_string(dir.join("bodies.csv")).unwrap();
-    text.lines()
-        .skip(1)
-        .filter(|l| l.split(',').nth(1) == Some(name))
-        .map(|l| {
-            l.split(',')
-                .enumerate()
-                .filter(|(i, _)| *i != 1)
-                .map(|(_, s)| s.parse::<f64>().unwrap())
-                .collect()
-        })
-        .collect()
-}
 
 /// Still-water level: mean of the highest fluid particle per dp x dp
 /// column whose centre passes `away`, plus dp/2 (the cell's top face).
