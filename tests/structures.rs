@@ -636,3 +636,301 @@ fn bicgstab_cross_checks_the_factorised_solve() {
     println!("BiCGSTAB vs Cholesky: {worst:.2e} of {scale:.2e}");
     assert!(worst < 1e-8 * scale, "{worst}");
 }
+
+// --- Large deflections: the corotational 2D beam --------------------------
+
+use mps_fem::beam::BeamGeometry;
+use mps_fem::body::Constraints;
+use mps_fem::case::Motion;
+use mps_fem::newmark::LinearSolver;
+const COROT: BeamGeometry = BeamGeometry::Corotational;
+
+/// The slender steel cantilever of the elastica tests: 1 m, 0.01 x 1 m
+/// section (E A L² / E I = 1.2e5, so stretching is 1e-4 of the deflection
+/// at P L² / E I = 10: the beam is nearly inextensible, as the elastica).
+const SLENDER_I: f64 = 1.0e-2 * 1.0e-4 / 12.0;
+
+/// The tip-loaded cantilever case with the slender section, `elements`
+/// elements, the given geometry and a downward tip load of alpha E I / L².
+fn slender_cantilever(c: &mut Case, elements: usize, geometry: BeamGeometry, alpha: f64) {
+    let b = &mut c.bodies[0];
+    let beam = b.beam.as_mut().unwrap();
+    beam.elements = Some(elements);
+    beam.second_moment = Some(SLENDER_I);
+    beam.geometry = geometry;
+    b.output_nodes.clear();
+    b.loads[0].force = Some(vec![0.0, -alpha * E * SLENDER_I]);
+}
+
+/// The elastica of a cantilever under a dead tip load P normal to its
+/// undeformed axis (inextensible, unshearable): theta'' = -alpha cos theta
+/// on s in [0, 1], theta(0) = 0, theta'(1) = 0, alpha = P L² / E I. Shoots
+/// on theta'(0) (bisection, RK4 with 4000 steps); returns the tip's
+/// displacement along and across the axis over L, (u/L, v/L), and the
+/// tip rotation.
+fn elastica(alpha: f64) -> (f64, f64, f64) {
+    // State (theta, kappa, x, y).
+    let integrate = |k0: f64| -> [f64; 4] {
+        let n = 4000;
+        let h = 1.0 / n as f64;
+        let rhs = |s: [f64; 4]| [s[1], -alpha * s[0].cos(), s[0].cos(), s[0].sin()];
+        let mut s = [0.0, k0, 0.0, 0.0];
+        for _ in 0..n {
+            let add = |a: [f64; 4], b: [f64; 4], w: f64| {
+                [
+                    a[0] + w * b[0],
+                    a[1] + w * b[1],
+                    a[2] + w * b[2],
+                    a[3] + w * b[3],
+                ]
+            };
+            let k1 = rhs(s);
+            let k2 = rhs(add(s, k1, h / 2.0));
+            let k3 = rhs(add(s, k2, h / 2.0));
+            let k4 = rhs(add(s, k3, h));
+            for i in 0..4 {
+                s[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+            }
+        }
+        s
+    };
+    // kappa(1) < 0 at kappa(0) = 0, >= 0 at kappa(0) = alpha (the moment
+    // at the root is P times the tip's lever arm, at most P L).
+    let (mut lo, mut hi) = (0.0, alpha);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if integrate(mid)[1] < 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let s = integrate(0.5 * (lo + hi));
+    (1.0 - s[2], s[3], s[0])
+}
+
+#[test]
+fn corotational_cantilever_matches_the_elastica() {
+    // The reference: the elastica computed above, checked against the
+    // tables of Mattiasson (1981), as quoted by e.g. Battini (2002) and
+    // Crisfield (1991): P L²/EI = 1: u/L 0.05643, v/L 0.30172;
+    // P L²/EI = 10: 0.55500, 0.81061 (the task's 0.0566 and 0.3015 are
+    // these rounded differently). The tip rotation is the ODE's (0.46135
+    // and 1.43029 rad, 81.9 degrees).
+    for (alpha, tab) in [(1.0, [0.05643, 0.30172]), (10.0, [0.55500, 0.81061])] {
+        let (u, v, r) = elastica(alpha);
+        println!("elastica P L^2/EI = {alpha}: u/L {u:.5}, v/L {v:.5}, tip rotation {r:.5} rad");
+        for (a, b) in [u, v].iter().zip(tab) {
+            assert!((a - b).abs() < 2e-5, "elastica {alpha}: {a} vs table {b}");
+        }
+    }
+    // Tolerance: 0.1 % on both tip displacements and the tip rotation with
+    // 20 and 40 elements (the task asked 1 %), decreasing with the mesh
+    // (second order: measured at P L²/EI = 10, v/L +0.152 %, +0.044 %,
+    // +0.017 % with 10, 20, 40 elements). Static Newton, load increments.
+    for alpha in [1.0, 3.0, 10.0] {
+        let (u_ref, v_ref, r_ref) = elastica(alpha);
+        let mut errs = Vec::new();
+        for n in [5, 10, 20, 40] {
+            let t0 = std::time::Instant::now();
+            let s = sim::<2>("cantilever-tip-2d.toml", |c| {
+                slender_cantilever(c, n, COROT, alpha)
+            });
+            let wall = t0.elapsed().as_secs_f64();
+            let e = s.bodies[0].elastic.as_ref().unwrap();
+            let d = e.displacement();
+            let (u, v, r) = (-d[3 * n], -d[3 * n + 1], -d[3 * n + 2]);
+            let eu = (u - u_ref).abs() / u_ref;
+            let ev = (v - v_ref).abs() / v_ref;
+            let er = (r - r_ref).abs() / r_ref;
+            println!(
+                "corotational P L^2/EI = {alpha}, {n:2} elements: u/L {u:.5} ({:+.3} %), v/L {v:.5} ({:+.3} %), \
+                 rotation {r:.5} ({:+.3} %); {} Newton iterations, {:.1} ms",
+                100.0 * (u - u_ref) / u_ref,
+                100.0 * (v - v_ref) / v_ref,
+                100.0 * (r - r_ref) / r_ref,
+                e.newton_iterations.1,
+                1e3 * wall
+            );
+            errs.push(eu.max(ev).max(er));
+        }
+        assert!(
+            errs[2] < 1e-3 && errs[3] < 1e-3,
+            "P L^2/EI = {alpha}: {errs:?}"
+        );
+        assert!(
+            errs[3] < errs[2] && errs[2] < errs[1],
+            "no convergence: {errs:?}"
+        );
+    }
+}
+
+#[test]
+fn corotational_beam_agrees_with_the_linear_beam_under_small_loads() {
+    // Tolerance 1e-3 relative at P L²/EI = 1e-3, where the geometric
+    // effect is O(alpha²) ~ 1e-6; and its own static state stays put.
+    let alpha = 1e-3;
+    let tip = 20 * 3 + 1;
+    let lin = sim::<2>("cantilever-tip-2d.toml", |c| {
+        slender_cantilever(c, 20, BeamGeometry::Linear, alpha)
+    });
+    let mut cor = sim::<2>("cantilever-tip-2d.toml", |c| {
+        slender_cantilever(c, 20, COROT, alpha)
+    });
+    let (ul, uc) = (u_of(&lin.bodies[0], tip), u_of(&cor.bodies[0], tip));
+    let exact = -alpha / 3.0;
+    println!(
+        "small load: linear tip {ul:.6e} m, corotational {uc:.6e} m, P L^3/(3EI) {exact:.6e} m"
+    );
+    assert!((uc - ul).abs() < 1e-3 * ul.abs());
+    assert!((ul - exact).abs() < 1e-9 * exact.abs());
+    for _ in 0..100 {
+        cor.advance().unwrap();
+    }
+    let drift = (u_of(&cor.bodies[0], tip) - uc).abs() / uc.abs();
+    println!("corotational static state drift over 100 steps: {drift:.1e}");
+    assert!(drift < 1e-6, "{drift}");
+}
+
+#[test]
+fn corotational_plucked_cantilever_conserves_energy_at_large_amplitude() {
+    // Released from the static state under P L²/EI = 3 (tip 0.6 L below
+    // the axis, rotated 0.95 rad), free, undamped: the total elastic
+    // energy must stay within 0.1 % over 10 periods at dt = T1/400. The
+    // average-acceleration rule conserves energy exactly only for linear
+    // systems: measured drift 6e-5 at T1/400 and 1.6e-5 at T1/1000, but at
+    // T1/200 the energy grows after 3 periods (+3.4 % in the 4th) and the
+    // Newton iterations fail in the 5th (the stiff axial modes, E A L² /
+    // E I = 1.2e5, are far from resolved); gamma = 0.52 keeps it stable at
+    // T1/200 but dissipates 0.6 % of the energy per period.
+    let alpha = 3.0;
+    let t1 = 2.0 * PI / (1.875104069f64.powi(2) * (E * SLENDER_I / RHO_A).sqrt());
+    let t0 = std::time::Instant::now();
+    let mut s = sim::<2>("cantilever-vibration-2d.toml", |c| {
+        slender_cantilever(c, 20, COROT, alpha);
+        c.simulation.dt = Some(t1 / 400.0);
+        c.simulation.end_time = 10.0 * t1;
+    });
+    let energy = |s: &Simulation<2>| {
+        let (k, u) = s.bodies[0].elastic.as_ref().unwrap().energy();
+        (k, u)
+    };
+    let (_, e_static) = energy(&s);
+    s.advance().unwrap();
+    let (k, u) = energy(&s);
+    let e0 = k + u;
+    println!("pluck strain energy {e_static:.4} J; after the release step {e0:.4} J");
+    let tip = 20 * 3 + 1;
+    let (mut worst, mut lowest, mut highest): (f64, f64, f64) = (0.0, 0.0, f64::MIN);
+    let mut steps = 0;
+    let mut kmax: f64 = 0.0;
+    while !s.finished() {
+        s.advance().unwrap();
+        steps += 1;
+        let (k, u) = energy(&s);
+        kmax = kmax.max(k);
+        worst = worst.max((k + u - e0).abs() / e0);
+        let y = u_of(&s.bodies[0], tip);
+        if steps % 400 == 0 {
+            println!(
+                "t {:.4}: tip uy {y:.4}, E {:.6e} ({:+.2e}), it {}",
+                s.time,
+                k + u,
+                (k + u - e0) / e0,
+                s.bodies[0].elastic.as_ref().unwrap().newton_iterations.0
+            );
+        }
+        lowest = lowest.min(y);
+        highest = highest.max(y);
+    }
+    let e = s.bodies[0].elastic.as_ref().unwrap();
+    println!(
+        "corotational pluck: {steps} steps, tip uy from {lowest:.4} to {highest:.4} m, kinetic \
+         up to {kmax:.4} J; energy drift {worst:.3e}; {} Newton iterations ({:.2} per step), {:.2} s",
+        e.newton_iterations.1,
+        e.newton_iterations.1 as f64 / steps as f64,
+        t0.elapsed().as_secs_f64()
+    );
+    assert!(
+        kmax > 0.9 * e0,
+        "the energy must swing through the kinetic energy"
+    );
+    assert!(lowest < -0.5 && highest > 0.4, "a large-amplitude swing");
+    assert!(worst < 1e-3, "energy drift {worst}");
+}
+
+#[test]
+fn corotational_refusals_and_newton_failure_are_clear_errors() {
+    let path = case_path("cantilever-tip-2d.toml");
+    let build = |edit: &dyn Fn(&mut Case)| {
+        let mut case = Case::load(&path).unwrap();
+        slender_cantilever(&mut case, 20, COROT, 1.0);
+        edit(&mut case);
+        let text = toml::to_string(&case).unwrap();
+        let case = Case::parse(&text, &path).unwrap();
+        Simulation::<2>::from_case(&case, &path).map(|_| ())
+    };
+    type Edit<'a> = &'a dyn Fn(&mut Case);
+    let cases: [(Edit, &str); 5] = [
+        (&|c| c.bodies[0].motion = Motion::Free, "bodies[0].motion"),
+        (
+            &|c| c.bodies[0].rayleigh_beta = 1e-4,
+            "bodies[0].rayleigh_beta",
+        ),
+        (
+            &|c| c.bodies[0].solver = LinearSolver::Bicgstab,
+            "bodies[0].solver",
+        ),
+        (
+            &|c| c.bodies[0].beam.as_mut().unwrap().newton_tolerance = Some(0.0),
+            "bodies[0].beam.newton_tolerance",
+        ),
+        (
+            &|c| c.bodies[0].constraints = Constraints::MeanAxis,
+            "bodies[0].constraints",
+        ),
+    ];
+    for (edit, field) in cases {
+        let e = build(edit).unwrap_err();
+        println!("{e}");
+        assert_eq!(e.field, field, "{e}");
+        assert!(
+            e.message.contains("corotational") || e.message.contains("newton_tolerance"),
+            "{e}"
+        );
+    }
+    // Newton settings on a linear beam are refused.
+    let mut case = Case::load(&path).unwrap();
+    case.bodies[0].beam.as_mut().unwrap().newton_max_iterations = Some(3);
+    let text = toml::to_string(&case).unwrap();
+    let case = Case::parse(&text, &path).unwrap();
+    let e = Simulation::<2>::from_case(&case, &path).unwrap_err();
+    assert_eq!(e.field, "bodies[0].beam.newton_max_iterations", "{e}");
+    // Iterations that cannot converge end with an error, no panic: the
+    // static initial state with one Newton iteration allowed (a case
+    // error), and a step of the plucked slender cantilever.
+    let mut case = Case::load(&path).unwrap();
+    slender_cantilever(&mut case, 20, COROT, 3.0);
+    case.bodies[0].beam.as_mut().unwrap().newton_max_iterations = Some(1);
+    let text = toml::to_string(&case).unwrap();
+    let case = Case::parse(&text, &path).unwrap();
+    let e = Simulation::<2>::from_case(&case, &path).unwrap_err();
+    println!("{e}");
+    assert!(
+        e.field == "bodies[0].initial" && e.message.contains("did not converge"),
+        "{e}"
+    );
+    let mut s = sim::<2>("cantilever-vibration-2d.toml", |c| {
+        slender_cantilever(c, 20, COROT, 3.0);
+    });
+    s.bodies[0].elastic.as_mut().unwrap().newton.max_iterations = 1;
+    let err = (0..10)
+        .find_map(|_| s.advance().err())
+        .expect("a step must fail");
+    let text = format!("{err}");
+    println!("{text}");
+    assert!(
+        text.contains("did not converge in 1 iterations") && text.contains("cantilever"),
+        "{text}"
+    );
+}

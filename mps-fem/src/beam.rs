@@ -303,6 +303,23 @@ pub enum MassModel {
     Consistent,
 }
 
+/// Kinematics of a 2D beam.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BeamGeometry {
+    /// Small displacements: constant K and M (Eq. 14).
+    #[default]
+    Linear,
+    /// Large displacements and rotations, small strains (2D only): each
+    /// element's rigid rotation follows its current chord, the small-strain
+    /// element (Euler-Bernoulli or Timoshenko) acts in the rotated frame
+    /// (Crisfield 1991, Battini 2002). The DOFs are total displacements and
+    /// total rotations; the internal force and tangent stiffness depend on
+    /// them ([`Beam::corotational`]); the mass is constant and rotation
+    /// invariant ([`Beam::mass_matrix`]).
+    Corotational,
+}
+
 /// A straight beam along the body x axis, one section per node.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -318,6 +335,16 @@ pub struct Beam {
     pub theory: BeamTheory,
     #[serde(default)]
     pub mass: MassModel,
+    #[serde(default)]
+    pub geometry: BeamGeometry,
+}
+
+/// The corotational internal state of a beam at a displacement: internal
+/// force vector, tangent stiffness (full DOFs) and strain energy.
+pub struct CorotationalState {
+    pub force: Vec<f64>,
+    pub tangent: Option<Triplets>,
+    pub strain_energy: f64,
 }
 
 /// Element values: the means of the two end sections.
@@ -371,9 +398,17 @@ impl Beam {
             shear_modulus,
             theory,
             mass,
+            geometry: BeamGeometry::Linear,
         };
         beam.validate()?;
         Ok(beam)
+    }
+
+    /// The beam with another geometry (checked: corotational is 2D only).
+    pub fn with_geometry(mut self, geometry: BeamGeometry) -> Result<Beam, String> {
+        self.geometry = geometry;
+        self.validate()?;
+        Ok(self)
     }
 
     /// One node per beam-table row.
@@ -392,6 +427,7 @@ impl Beam {
             shear_modulus,
             theory,
             mass,
+            geometry: BeamGeometry::Linear,
         };
         beam.validate()?;
         Ok(beam)
@@ -412,6 +448,12 @@ impl Beam {
                 "youngs_modulus = {}: it must be a positive number (Pa)",
                 self.youngs_modulus
             ));
+        }
+        if self.dim == 3 && self.geometry == BeamGeometry::Corotational {
+            return Err(
+                "geometry = \"corotational\" is implemented for 2D beams only; use \"linear\" in 3D"
+                    .into(),
+            );
         }
         let needs_g = self.dim == 3 || self.theory == BeamTheory::Timoshenko;
         if needs_g && !(self.shear_modulus > 0.0 && self.shear_modulus.is_finite()) {
@@ -564,6 +606,9 @@ impl Beam {
     /// diagonal scaled to the element mass) and half the torsional inertia
     /// on rx. Every diagonal entry is positive when m > 0.
     pub fn mass_matrix(&self) -> Triplets {
+        if self.geometry == BeamGeometry::Corotational {
+            return self.corotational_mass();
+        }
         let three = self.dim == 3;
         let lumped = self.mass == MassModel::Lumped;
         let dpn = self.dofs_per_node();
@@ -605,6 +650,158 @@ impl Beam {
                 b.bending([1, 2, 4, 5], 1.0, &m4);
             }
         })
+    }
+}
+
+impl Beam {
+    /// The corotational mass (2D): constant and invariant under rigid
+    /// rotations, so the kinetic energy is 1/2 v' M v at any deflection.
+    /// Lumped: the linear lumped mass (m L/2 on both translations, m L³/78
+    /// on rz). Consistent: translations linearly interpolated, m L/6 [2 1;
+    /// 1 2] on ux and on uy alike, and the sections' rotary inertia m I / A
+    /// the same way on rz (the Hermite mass of the linear beam couples the
+    /// lateral translation with the rotation in the undeformed axes, which
+    /// does not hold once the element turns).
+    fn corotational_mass(&self) -> Triplets {
+        if self.mass == MassModel::Lumped {
+            let mut linear = self.clone();
+            linear.geometry = BeamGeometry::Linear;
+            return linear.mass_matrix();
+        }
+        let mut t = Triplets::new(self.n_dofs());
+        for e in 0..self.sections.len().saturating_sub(1) {
+            let p = self.props(e);
+            let l = p.length;
+            let (a, b) = (&self.sections[e], &self.sections[e + 1]);
+            let rotary = 0.5
+                * (a.mass_per_length * a.second_moment / a.area
+                    + b.mass_per_length * b.second_moment / b.area);
+            for (c, m) in [(0, p.m), (1, p.m), (2, rotary)] {
+                let (i, j) = (3 * e + c, 3 * (e + 1) + c);
+                t.add(i, i, m * l / 3.0);
+                t.add(j, j, m * l / 3.0);
+                t.add(i, j, m * l / 6.0);
+                t.add(j, i, m * l / 6.0);
+            }
+        }
+        t
+    }
+
+    /// The corotational element (2D, Crisfield 1991 Ch. 7; Battini 2002):
+    /// at total nodal displacements `u` (full DOFs: ux, uy, rz per node),
+    /// each element's chord has length l and angle beta; the local
+    /// deformations are the stretch l - l0 and the end rotations relative to
+    /// the chord, theta_i = rz_i - beta (wrapped to (-pi, pi], so the nodal
+    /// rotations may exceed a turn). The local element is the linear one
+    /// (axial E A / l0, bending in (theta1, theta2) of the Euler-Bernoulli
+    /// or Timoshenko 4x4 at zero end deflections), giving (N, M1, M2). With
+    /// r = (-c, -s, 0, c, s, 0), z = (s, -c, 0, -s, c, 0):
+    /// f = B' (N, M1, M2), B = [r'; e3' - z'/l; e6' - z'/l], and the tangent
+    /// K = B' k_l B + N z z' / l + (M1 + M2) (r z' + z r') / l². Every
+    /// element adds its full 6x6 block, so the pattern of K never changes.
+    pub fn corotational(&self, u: &[f64], tangent: bool) -> CorotationalState {
+        assert_eq!(self.dim, 2, "the corotational beam is 2D");
+        assert_eq!(u.len(), self.n_dofs(), "corotational: displacement length");
+        let mut force = vec![0.0; self.n_dofs()];
+        let mut kt = tangent.then(|| Triplets::new(self.n_dofs()));
+        let mut energy = 0.0;
+        let mut block = [0.0; 36];
+        for e in 0..self.sections.len().saturating_sub(1) {
+            let p = self.props(e);
+            let l0 = p.length;
+            let d = &u[3 * e..3 * e + 6];
+            let dx = l0 + d[3] - d[0];
+            let dy = d[4] - d[1];
+            let l = dx.hypot(dy);
+            let (c, s) = (dx / l, dy / l);
+            // Stretch without cancellation: (l² - l0²) / (l + l0).
+            let stretch = ((d[3] - d[0]) * (2.0 * l0 + d[3] - d[0]) + dy * dy) / (l + l0);
+            // theta_i = rz_i - beta, wrapped: the angle from the chord
+            // (c, s) to the node's direction (cos rz, sin rz).
+            let rel = |rz: f64| {
+                let (sr, cr) = rz.sin_cos();
+                (c * sr - s * cr).atan2(c * cr + s * sr)
+            };
+            let (t1, t2) = (rel(d[2]), rel(d[5]));
+            let kb = bending_stiffness(p.ei_vertical, self.phi(p.ei_vertical, &p), l0);
+            let ka = p.ea / l0;
+            let (k11, k12, k22) = (kb[1][1], kb[1][3], kb[3][3]);
+            let n = ka * stretch;
+            let m1 = k11 * t1 + k12 * t2;
+            let m2 = k12 * t1 + k22 * t2;
+            energy += 0.5 * (n * stretch + m1 * t1 + m2 * t2);
+            let r = [-c, -s, 0.0, c, s, 0.0];
+            let z = [s, -c, 0.0, -s, c, 0.0];
+            let mut b = [[0.0; 6]; 3];
+            for k in 0..6 {
+                b[0][k] = r[k];
+                b[1][k] = -z[k] / l;
+                b[2][k] = -z[k] / l;
+            }
+            b[1][2] += 1.0;
+            b[2][5] += 1.0;
+            let fl = [n, m1, m2];
+            for k in 0..6 {
+                force[3 * e + k] += b[0][k] * fl[0] + b[1][k] * fl[1] + b[2][k] * fl[2];
+            }
+            if let Some(kt) = &mut kt {
+                let kl = [[ka, 0.0, 0.0], [0.0, k11, k12], [0.0, k12, k22]];
+                // k_l B, 3x6.
+                let mut klb = [[0.0; 6]; 3];
+                for i in 0..3 {
+                    for k in 0..6 {
+                        klb[i][k] = (0..3).map(|j| kl[i][j] * b[j][k]).sum();
+                    }
+                }
+                let g = (m1 + m2) / (l * l);
+                for i in 0..6 {
+                    for k in 0..6 {
+                        block[6 * i + k] = (0..3).map(|j| b[j][i] * klb[j][k]).sum::<f64>()
+                            + n / l * z[i] * z[k]
+                            + g * (r[i] * z[k] + z[i] * r[k]);
+                    }
+                }
+                for i in 0..6 {
+                    for k in 0..i {
+                        let m = 0.5 * (block[6 * i + k] + block[6 * k + i]);
+                        block[6 * i + k] = m;
+                        block[6 * k + i] = m;
+                    }
+                }
+                let dofs: Vec<usize> = (3 * e..3 * e + 6).collect();
+                kt.add_block(&dofs, &block);
+            }
+        }
+        CorotationalState {
+            force,
+            tangent: kt,
+            strain_energy: energy,
+        }
+    }
+
+    /// Shifts the corotational node rotations of `u` by whole turns so
+    /// that they run continuously from node 0 (taken in (-pi, pi]) along
+    /// the beam: the elements see the same thing (their end rotations are
+    /// relative to the chord, wrapped), but a static Newton solve can land
+    /// a node a turn away. DOFs for which `free` is false are left alone.
+    pub fn unwrap_rotations(&self, u: &mut [f64], free: impl Fn(usize) -> bool) {
+        let turn = 2.0 * std::f64::consts::PI;
+        let shift = |u: &mut [f64], d: usize, want: f64| {
+            if free(d) {
+                u[d] += turn * ((want - u[d]) / turn).round();
+            }
+        };
+        shift(u, 2, 0.0);
+        for e in 0..self.sections.len().saturating_sub(1) {
+            let l0 = self.sections[e + 1].x - self.sections[e].x;
+            let d = &u[3 * e..3 * e + 6];
+            let beta = (d[4] - d[1]).atan2(l0 + d[3] - d[0]);
+            let wrap = |a: f64| a.sin().atan2(a.cos());
+            // beta continuous with node e, then node e + 1 with it.
+            let beta = d[2] - wrap(d[2] - beta);
+            let next = beta + wrap(d[5] - beta);
+            shift(u, 3 * e + 5, next);
+        }
     }
 }
 
@@ -1126,6 +1323,144 @@ x,area,mass_per_length,second_moment,centroid_z
             MassModel::Lumped
         )
         .is_ok());
+    }
+
+    fn corotational_beam(theory: BeamTheory) -> Beam {
+        let s = section(0.05, 0.1);
+        Beam::uniform(2, 2.0, 6, &s, E, G, theory, MassModel::Consistent)
+            .unwrap()
+            .with_geometry(BeamGeometry::Corotational)
+            .unwrap()
+    }
+
+    #[test]
+    fn corotational_rigid_motion_is_force_free_and_tangent_is_the_derivative() {
+        for theory in [BeamTheory::EulerBernoulli, BeamTheory::Timoshenko] {
+            let beam = corotational_beam(theory);
+            let n = beam.n_nodes();
+            // A rigid turn by 2.5 rad (and a further full turn on the node
+            // rotations) with a translation: no force, no strain energy.
+            let (th, t) = (2.5f64, [0.3, -0.7]);
+            let mut u = vec![0.0; beam.n_dofs()];
+            for i in 0..n {
+                let x = beam.sections[i].x;
+                u[3 * i] = x * th.cos() - x + t[0];
+                u[3 * i + 1] = x * th.sin() + t[1];
+                u[3 * i + 2] = th
+                    + if i % 2 == 0 {
+                        2.0 * std::f64::consts::PI
+                    } else {
+                        0.0
+                    };
+            }
+            let st = beam.corotational(&u, true);
+            let scale = E * 5e-3 * 1e-3;
+            let worst = st.force.iter().fold(0.0f64, |m, f| m.max(f.abs()));
+            assert!(worst < 1e-6 * scale, "{theory:?}: rigid force {worst:e}");
+            assert!(
+                st.strain_energy.abs() < 1e-12 * scale,
+                "{}",
+                st.strain_energy
+            );
+            // At u = 0 the tangent is the linear K.
+            let k0 = Csr::from_triplets(
+                &beam
+                    .corotational(&vec![0.0; beam.n_dofs()], true)
+                    .tangent
+                    .unwrap(),
+            );
+            let klin = Csr::from_triplets(&beam.stiffness());
+            for i in 0..beam.n_dofs() {
+                for j in 0..beam.n_dofs() {
+                    assert!((k0.get(i, j) - klin.get(i, j)).abs() < 1e-9 * klin.get(i, i).abs());
+                }
+            }
+            // A large deformed state: the tangent against central differences
+            // of the force, and the force against those of the energy.
+            let mut u = vec![0.0; beam.n_dofs()];
+            for i in 1..n {
+                let x = beam.sections[i].x;
+                let a = 0.6 * x;
+                u[3 * i] = (a.sin() / 0.6 - x) * 0.999 + 1e-4 * x;
+                u[3 * i + 1] = (1.0 - a.cos()) / 0.6;
+                u[3 * i + 2] = a + 0.01 * (i as f64).sin();
+            }
+            let st = beam.corotational(&u, true);
+            let kt = Csr::from_triplets(&st.tangent.unwrap());
+            assert!(kt.is_symmetric(1e-12));
+            let h = 1e-7;
+            let mut worst: f64 = 0.0;
+            let kmax = kt.diagonal().iter().fold(0.0f64, |m, d| m.max(*d));
+            for j in 0..beam.n_dofs() {
+                let (mut up, mut um) = (u.clone(), u.clone());
+                up[j] += h;
+                um[j] -= h;
+                let (fp, fm) = (beam.corotational(&up, false), beam.corotational(&um, false));
+                for i in 0..beam.n_dofs() {
+                    let fd = (fp.force[i] - fm.force[i]) / (2.0 * h);
+                    worst = worst.max((fd - kt.get(i, j)).abs() / kmax);
+                }
+                let de = (fp.strain_energy - fm.strain_energy) / (2.0 * h);
+                assert!(
+                    (de - st.force[j]).abs()
+                        < 1e-5 * st.force.iter().fold(1.0f64, |m, f| m.max(f.abs())),
+                    "{theory:?} dof {j}: dE/du {de:e} vs f {:e}",
+                    st.force[j]
+                );
+            }
+            eprintln!(
+                "corotational {theory:?}: tangent vs finite differences {worst:.1e} of max K"
+            );
+            assert!(worst < 1e-6, "{theory:?}: {worst:e}");
+        }
+        // 3D corotational beams are refused.
+        let s = section(0.1, 0.1);
+        let b3 = Beam::uniform(
+            3,
+            1.0,
+            2,
+            &s,
+            E,
+            G,
+            BeamTheory::EulerBernoulli,
+            MassModel::Lumped,
+        )
+        .unwrap();
+        assert!(b3
+            .with_geometry(BeamGeometry::Corotational)
+            .unwrap_err()
+            .contains("2D"));
+    }
+
+    #[test]
+    fn corotational_mass_is_rotation_invariant_with_the_beam_mass() {
+        for mass in [MassModel::Lumped, MassModel::Consistent] {
+            let mut beam = corotational_beam(BeamTheory::EulerBernoulli);
+            beam.mass = mass;
+            let m = Csr::from_triplets(&beam.mass_matrix());
+            assert!(m.is_symmetric(1e-14) && Cholesky::factor(&m).is_ok());
+            // A unit velocity in any direction carries the total mass.
+            for ang in [0.0f64, 0.7, 2.0] {
+                let mut v = vec![0.0; beam.n_dofs()];
+                for i in 0..beam.n_nodes() {
+                    v[3 * i] = ang.cos();
+                    v[3 * i + 1] = ang.sin();
+                }
+                let total = m.quad_form(&v);
+                assert!(
+                    (total - beam.total_mass()).abs() < 1e-12 * total,
+                    "{mass:?}"
+                );
+            }
+            // No coupling between translations and rotations, nor x and y.
+            for i in 0..beam.n_dofs() {
+                for j in 0..beam.n_dofs() {
+                    if i % 3 != j % 3 {
+                        assert_eq!(m.get(i, j), 0.0);
+                    }
+                }
+            }
+        }
     }
 
     #[test]

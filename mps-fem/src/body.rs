@@ -10,10 +10,10 @@
 //! motion itself follows the total external force on the body (the paper's
 //! choice: the body's mass and inertia are those of the undeformed body).
 
-use crate::beam::{Beam, MassModel};
+use crate::beam::{Beam, BeamGeometry, MassModel};
 use crate::hexahedron::Solid;
 use crate::mooring::Mooring;
-use crate::newmark::{LinearSolver, Newmark, NewmarkError, NewmarkParams};
+use crate::newmark::{LinearSolver, Newmark, NewmarkError, NewmarkParams, NewtonSettings};
 use crate::rigid::RigidBody;
 use crate::sparse::Csr;
 use nalgebra::{DMatrix, Matrix3, Vector3};
@@ -58,6 +58,13 @@ impl ElasticModel {
     }
     pub fn rotational_dofs(&self) -> bool {
         matches!(self, ElasticModel::Beam(_))
+    }
+    /// The beam, when it is corotational (geometrically nonlinear).
+    pub fn corotational(&self) -> Option<&Beam> {
+        match self {
+            ElasticModel::Beam(b) if b.geometry == BeamGeometry::Corotational => Some(b),
+            _ => None,
+        }
     }
     pub fn stiffness(&self) -> Csr {
         match self {
@@ -201,6 +208,10 @@ pub struct Elastic {
     pub m_full: Csr,
     pub m_unit: Csr,
     pub newmark: Newmark,
+    /// Newton settings of a corotational beam (unused by linear models).
+    pub newton: NewtonSettings,
+    /// Newton iterations of the last nonlinear step, and the total so far.
+    pub newton_iterations: (usize, usize),
     /// Rigid modes (full DOFs x modes) and M-weighted projector pieces, for
     /// the mean-axis constraint.
     mean_axis: Option<(DMatrix<f64>, DMatrix<f64>)>,
@@ -376,6 +387,32 @@ impl Elastic {
             message: m,
         };
         let n = model.n_dofs();
+        if model.corotational().is_some() {
+            // What the corotational beam does not support (the case reader
+            // refuses these first, naming the field).
+            if constraints == Constraints::MeanAxis {
+                return Err(err(
+                    "constraints = \"mean-axis\" projects out linearised rigid modes, which a \
+                     corotational beam's large rotations do not have: use \"clamped-first\", \
+                     \"pinned-ends\", \"clamped-ends\" or supports"
+                        .into(),
+                ));
+            }
+            if solver != LinearSolver::Cholesky {
+                return Err(err(
+                    "solver = \"bicgstab\" is not implemented for the corotational beam's Newton \
+                     iterations: use \"cholesky\""
+                        .into(),
+                ));
+            }
+            if rayleigh.1 != 0.0 {
+                return Err(err(
+                    "rayleigh_beta > 0 (stiffness-proportional damping) is not implemented for \
+                     the corotational beam (it would damp rigid rotations): use rayleigh_alpha"
+                        .into(),
+                ));
+            }
+        }
         let r0: Vec<Vector3<f64>> = (0..model.n_nodes())
             .map(|i| model.node_position(i) - cg)
             .collect();
@@ -482,8 +519,23 @@ impl Elastic {
             m_full,
             m_unit,
             newmark,
+            newton: NewtonSettings::default(),
+            newton_iterations: (0, 0),
             mean_axis,
         })
+    }
+
+    /// Kinetic and strain energy of the elastic field (J): 1/2 v'Mv and
+    /// 1/2 u'Ku, or the corotational elements' strain energy.
+    pub fn energy(&self) -> (f64, f64) {
+        match self.model.corotational() {
+            Some(b) => (
+                self.newmark.kinetic_energy(),
+                b.corotational(&self.expand(&self.newmark.u), false)
+                    .strain_energy,
+            ),
+            None => self.newmark.energy(),
+        }
     }
 
     pub fn n_dofs(&self) -> usize {
@@ -665,7 +717,23 @@ impl Elastic {
         t: f64,
     ) -> Result<(), NewmarkError> {
         let f = self.reduce(&self.load(frame, loads, LoadTime::Static(t)));
-        self.newmark.solve_static(&f)
+        let Some(beam) = self.model.corotational() else {
+            return self.newmark.solve_static(&f);
+        };
+        let mut internal = corotational_internal(beam, &self.free);
+        let it = self
+            .newmark
+            .solve_static_nonlinear(&f, &mut internal, self.newton)?;
+        let mut full = self.expand(&self.newmark.u);
+        let fixed: Vec<bool> = {
+            let mut x = vec![true; full.len()];
+            self.free.iter().for_each(|&d| x[d] = false);
+            x
+        };
+        beam.unwrap_rotations(&mut full, |d| !fixed[d]);
+        self.newmark.u = self.reduce(&full);
+        self.newton_iterations = (it, self.newton_iterations.1 + it);
+        Ok(())
     }
 
     /// One Newmark step to time t (the loads at the step's end).
@@ -676,7 +744,15 @@ impl Elastic {
         t: f64,
     ) -> Result<(), NewmarkError> {
         let f = self.reduce(&self.load(frame, loads, LoadTime::At(t)));
-        self.newmark.step(&f)
+        let Some(beam) = self.model.corotational() else {
+            return self.newmark.step(&f);
+        };
+        let mut internal = corotational_internal(beam, &self.free);
+        let it = self
+            .newmark
+            .step_nonlinear(&f, &mut internal, self.newton)?;
+        self.newton_iterations = (it, self.newton_iterations.1 + it);
+        Ok(())
     }
 
     /// Consistent initial acceleration at t = 0.
@@ -686,7 +762,13 @@ impl Elastic {
         loads: &BodyLoads,
     ) -> Result<(), NewmarkError> {
         let f = self.reduce(&self.load(frame, loads, LoadTime::At(0.0)));
-        self.newmark.initialise(&f)
+        match self.model.corotational() {
+            Some(beam) => {
+                let mut internal = corotational_internal(beam, &self.free);
+                self.newmark.initialise_nonlinear(&f, &mut internal)
+            }
+            None => self.newmark.initialise(&f),
+        }
     }
 
     /// Total mass (kg): 1' M 1 along x.
@@ -698,6 +780,24 @@ impl Elastic {
             .filter(|(d, _)| d % self.model.dofs_per_node() == 0)
             .map(|(_, x)| x)
             .sum()
+    }
+}
+
+/// The corotational beam's internal force and tangent on the free DOFs
+/// `free` (the fixed DOFs stay at zero).
+fn corotational_internal<'a>(
+    beam: &'a Beam,
+    free: &'a [usize],
+) -> impl FnMut(&[f64], bool) -> (Vec<f64>, Option<Csr>) + 'a {
+    move |u: &[f64], tangent: bool| {
+        let mut full = vec![0.0; beam.n_dofs()];
+        for (k, &d) in free.iter().enumerate() {
+            full[d] = u[k];
+        }
+        let s = beam.corotational(&full, tangent);
+        let f = free.iter().map(|&d| s.force[d]).collect();
+        let k = s.tangent.map(|t| Csr::from_triplets(&t).submatrix(free));
+        (f, k)
     }
 }
 

@@ -48,6 +48,46 @@ impl NewmarkParams {
     }
 }
 
+/// Newton iterations of a geometrically nonlinear structure (the
+/// corotational beam): each step (and the static solve) iterates on the
+/// residual until its norm is at most `tolerance` times the largest of the
+/// norms of the terms it balances (load, internal force, inertia, damping).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NewtonSettings {
+    pub tolerance: f64,
+    pub max_iterations: usize,
+}
+
+impl Default for NewtonSettings {
+    fn default() -> Self {
+        NewtonSettings {
+            tolerance: 1e-9,
+            max_iterations: 25,
+        }
+    }
+}
+
+impl NewtonSettings {
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.tolerance.is_finite() && self.tolerance > 0.0 && self.tolerance < 1.0) {
+            return Err(format!(
+                "newton_tolerance = {}: it must lie in (0, 1) (default 1e-9)",
+                self.tolerance
+            ));
+        }
+        if self.max_iterations == 0 {
+            return Err("newton_max_iterations = 0: it must be at least 1 (default 25)".into());
+        }
+        Ok(())
+    }
+}
+
+/// The internal forces of a nonlinear structure at the displacement u
+/// (the Newmark system's DOFs): f_int(u) and, when asked, the tangent
+/// stiffness d f_int / d u (symmetric, on a pattern that does not change).
+pub type Internal<'a> = dyn FnMut(&[f64], bool) -> (Vec<f64>, Option<Csr>) + 'a;
+
 /// How the effective system is solved each step.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -68,6 +108,13 @@ pub enum NewmarkError {
         iterations: usize,
     },
     NonFinite,
+    /// The Newton iterations of a nonlinear structure did not converge.
+    NewtonNotConverged {
+        iterations: usize,
+        /// Relative residual of the last iterate.
+        residual: f64,
+        tolerance: f64,
+    },
 }
 
 impl std::fmt::Display for NewmarkError {
@@ -79,6 +126,16 @@ impl std::fmt::Display for NewmarkError {
                 "BiCGSTAB did not converge in {iterations} iterations; use solver = \"cholesky\""
             ),
             NewmarkError::NonFinite => write!(f, "the structural solution is not finite"),
+            NewmarkError::NewtonNotConverged {
+                iterations,
+                residual,
+                tolerance,
+            } => write!(
+                f,
+                "the Newton iterations of the corotational beam did not converge in {iterations} \
+                 iterations (relative residual {residual:.2e}, tolerance {tolerance:.1e}): reduce \
+                 the time step (simulation.dt_max) or raise [bodies.beam] newton_max_iterations"
+            ),
         }
     }
 }
@@ -100,6 +157,11 @@ fn coefficients(p: NewmarkParams, dt: f64) -> [f64; 6] {
         gamma / beta - 1.0,
         0.5 * dt * (gamma / beta - 2.0),
     ]
+}
+
+/// Euclidean norm.
+fn norm(x: &[f64]) -> f64 {
+    x.iter().map(|v| v * v).sum::<f64>().sqrt()
 }
 
 /// y += s x.
@@ -133,6 +195,9 @@ pub struct Newmark {
     pub last_iterations: usize,
     /// Elimination order tried besides AMD (the one that fills less wins).
     pub order: Option<Vec<usize>>,
+    /// The last factor of a nonlinear step's effective tangent (its
+    /// symbolic analysis is reused while the pattern stays).
+    tangent_factor: Option<Cholesky>,
 }
 
 impl Newmark {
@@ -164,6 +229,7 @@ impl Newmark {
             tmp: vec![0.0; n],
             last_iterations: 0,
             order: None,
+            tangent_factor: None,
         };
         s.set_dt(dt)?;
         Ok(s)
@@ -286,6 +352,184 @@ impl Newmark {
             0.5 * self.m.quad_form(&self.v),
             0.5 * self.k.quad_form(&self.u),
         )
+    }
+
+    /// Factorises `a` into the cached tangent factor (reusing its analysis
+    /// when the pattern is the same) and solves a x = b in place.
+    fn tangent_solve(&mut self, a: &Csr, b: &mut [f64]) -> Result<(), NewmarkError> {
+        let reused = match &mut self.tangent_factor {
+            Some(f) if f.n() == a.n => f.refactor(a).is_ok(),
+            _ => false,
+        };
+        if !reused {
+            self.tangent_factor = Some(Cholesky::factor(a)?);
+        }
+        if let Some(f) = &mut self.tangent_factor {
+            f.solve_in_place(b);
+        }
+        if b.iter().any(|x| !x.is_finite()) {
+            return Err(NewmarkError::NonFinite);
+        }
+        Ok(())
+    }
+
+    /// One step of a geometrically nonlinear structure, M a + C v +
+    /// f_int(u) = f at the step's end, by Newton iterations on u with the
+    /// Newmark relations for a and v; each iteration reassembles the
+    /// tangent and factorises K_t + a0 M + a1 C. Starts from the last
+    /// step's u. Returns the iterations taken (also in `last_iterations`).
+    pub fn step_nonlinear(
+        &mut self,
+        f: &[f64],
+        internal: &mut Internal,
+        newton: NewtonSettings,
+    ) -> Result<usize, NewmarkError> {
+        let n = self.n();
+        let [a0, a1, a2, a3, ..] = coefficients(self.params, self.dt);
+        let (g, dt) = (self.params.gamma, self.dt);
+        let damped = self.rayleigh != (0.0, 0.0);
+        let mut u = self.u.clone();
+        let (mut acc, mut vel) = (vec![0.0; n], vec![0.0; n]);
+        let (mut ma, mut cv) = (vec![0.0; n], vec![0.0; n]);
+        let mut last = f64::NAN;
+        for it in 0..=newton.max_iterations {
+            for i in 0..n {
+                acc[i] = a0 * (u[i] - self.u[i]) - a2 * self.v[i] - a3 * self.a[i];
+                vel[i] = self.v[i] + dt * ((1.0 - g) * self.a[i] + g * acc[i]);
+            }
+            let (fint, kt) = internal(&u, it < newton.max_iterations);
+            self.m.mul_vec(&acc, &mut ma);
+            if damped {
+                self.c.mul_vec(&vel, &mut cv);
+            }
+            let mut r: Vec<f64> = (0..n).map(|i| f[i] - ma[i] - cv[i] - fint[i]).collect();
+            let scale = norm(f).max(norm(&fint)).max(norm(&ma)).max(norm(&cv));
+            let res = norm(&r);
+            if !res.is_finite() {
+                return Err(NewmarkError::NonFinite);
+            }
+            if res <= newton.tolerance * scale {
+                self.u = u;
+                self.v = vel;
+                self.a = acc;
+                self.last_iterations = it;
+                return Ok(it);
+            }
+            last = res / scale;
+            if it == newton.max_iterations {
+                break;
+            }
+            let kt = kt.expect("the tangent was asked for");
+            let mut keff = Csr::linear_combination(1.0, &kt, a0, &self.m);
+            if damped {
+                keff = Csr::linear_combination(1.0, &keff, a1, &self.c);
+            }
+            self.tangent_solve(&keff, &mut r)?;
+            axpy(1.0, &r, &mut u);
+        }
+        Err(NewmarkError::NewtonNotConverged {
+            iterations: newton.max_iterations,
+            residual: last,
+            tolerance: newton.tolerance,
+        })
+    }
+
+    /// The acceleration of a nonlinear structure at the current u and v:
+    /// M a = f - C v - f_int(u).
+    pub fn initialise_nonlinear(
+        &mut self,
+        f: &[f64],
+        internal: &mut Internal,
+    ) -> Result<(), NewmarkError> {
+        let (fint, _) = internal(&self.u, false);
+        let mut r: Vec<f64> = f.iter().zip(&fint).map(|(a, b)| a - b).collect();
+        self.c.mul_vec(&self.v, &mut self.tmp);
+        axpy(-1.0, &self.tmp, &mut r);
+        let mut mf = Cholesky::factor(&self.m)?;
+        mf.solve_in_place(&mut r);
+        if r.iter().any(|x| !x.is_finite()) {
+            return Err(NewmarkError::NonFinite);
+        }
+        self.a = r;
+        Ok(())
+    }
+
+    /// Static equilibrium f_int(u) = f of a nonlinear structure, as the
+    /// state (v = a = 0): Newton iterations with the load applied in
+    /// increments, the first the whole load; an increment whose iterations
+    /// fail is halved (down to 1/4096 of the load), one that converges is
+    /// followed by one twice as large. Returns the total iterations.
+    pub fn solve_static_nonlinear(
+        &mut self,
+        f: &[f64],
+        internal: &mut Internal,
+        newton: NewtonSettings,
+    ) -> Result<usize, NewmarkError> {
+        let (mut lambda, mut step, mut total) = (0.0f64, 1.0f64, 0);
+        let mut u = self.u.clone();
+        while lambda < 1.0 {
+            let target = (lambda + step).min(1.0);
+            let load: Vec<f64> = f.iter().map(|x| target * x).collect();
+            match self.newton_static(&u, &load, internal, newton) {
+                Ok((un, it)) => {
+                    u = un;
+                    lambda = target;
+                    total += it;
+                    step = (2.0 * step).min(1.0);
+                }
+                Err(e) => {
+                    step *= 0.5;
+                    if step < 1.0 / 4096.0 {
+                        return Err(e);
+                    }
+                }
+            }
+        }
+        self.u = u;
+        self.v.iter_mut().for_each(|x| *x = 0.0);
+        self.a.iter_mut().for_each(|x| *x = 0.0);
+        Ok(total)
+    }
+
+    /// Newton iterations on f_int(u) = load from u0.
+    fn newton_static(
+        &mut self,
+        u0: &[f64],
+        load: &[f64],
+        internal: &mut Internal,
+        newton: NewtonSettings,
+    ) -> Result<(Vec<f64>, usize), NewmarkError> {
+        let mut u = u0.to_vec();
+        let mut last = f64::NAN;
+        for it in 0..=newton.max_iterations {
+            let (fint, kt) = internal(&u, it < newton.max_iterations);
+            let mut r: Vec<f64> = load.iter().zip(&fint).map(|(a, b)| a - b).collect();
+            let scale = norm(load).max(norm(&fint));
+            let res = norm(&r);
+            if !res.is_finite() {
+                return Err(NewmarkError::NonFinite);
+            }
+            if res <= newton.tolerance * scale {
+                return Ok((u, it));
+            }
+            last = res / scale;
+            if it == newton.max_iterations {
+                break;
+            }
+            let kt = kt.expect("the tangent was asked for");
+            self.tangent_solve(&kt, &mut r)?;
+            axpy(1.0, &r, &mut u);
+        }
+        Err(NewmarkError::NewtonNotConverged {
+            iterations: newton.max_iterations,
+            residual: last,
+            tolerance: newton.tolerance,
+        })
+    }
+
+    /// Kinetic energy 1/2 v'Mv (J).
+    pub fn kinetic_energy(&self) -> f64 {
+        0.5 * self.m.quad_form(&self.v)
     }
 
     /// Static equilibrium K u = f, as the state (v = a = 0).

@@ -1,9 +1,9 @@
 //! The `[[bodies]]` tables of a case: rigid bodies, beams and solids, their
 //! supports, loads, moorings and output nodes (README, "Structures").
 
-use crate::beam::{BeamTheory, MassModel};
+use crate::beam::{BeamGeometry, BeamTheory, MassModel};
 use crate::body::Constraints;
-use crate::newmark::{LinearSolver, NewmarkParams};
+use crate::newmark::{LinearSolver, NewmarkParams, NewtonSettings};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -87,6 +87,20 @@ pub struct BeamSpec {
     pub theory: BeamTheory,
     #[serde(default)]
     pub mass: MassModel,
+    /// "linear" (default) or "corotational" (2D large deflections, Newton
+    /// iterations each step; `motion = "fixed"` bodies only).
+    #[serde(default, skip_serializing_if = "is_linear")]
+    pub geometry: BeamGeometry,
+    /// Corotational Newton iterations: relative residual tolerance
+    /// (default 1e-9) and the most iterations per step (default 25).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub newton_tolerance: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub newton_max_iterations: Option<usize>,
+}
+
+fn is_linear(g: &BeamGeometry) -> bool {
+    *g == BeamGeometry::Linear
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -587,6 +601,7 @@ pub fn build_body(
                     }
                 }
             }
+            let newton = newton_of(spec, &err)?;
             let mut e = Elastic::new(
                 &spec.name,
                 m,
@@ -599,6 +614,7 @@ pub fn build_body(
                 dt,
             )
             .map_err(|b| err("constraints", b.message))?;
+            e.newton = newton;
             let frame = FrameState::of(&rigid);
             let res = match spec.initial {
                 Initial::Rest => e.initialise(&frame, &loads),
@@ -771,7 +787,86 @@ fn beam_of(
         }
     };
     beam.validate().map_err(|m| err("beam", m))?;
+    let beam = beam
+        .with_geometry(b.geometry)
+        .map_err(|m| err("beam.geometry", m))?;
     Ok(beam)
+}
+
+/// The Newton settings of a `[bodies.beam]` table, and the body-level
+/// choices a corotational beam does not support, named by field.
+fn newton_of(
+    spec: &BodySpec,
+    err: &dyn Fn(&str, String) -> CaseError,
+) -> Result<NewtonSettings, CaseError> {
+    let mut newton = NewtonSettings::default();
+    let Some(b) = &spec.beam else {
+        return Ok(newton);
+    };
+    if b.geometry == BeamGeometry::Linear {
+        for (f, set) in [
+            ("newton_tolerance", b.newton_tolerance.is_some()),
+            ("newton_max_iterations", b.newton_max_iterations.is_some()),
+        ] {
+            if set {
+                return Err(err(
+                    &format!("beam.{f}"),
+                    "applies to geometry = \"corotational\" only (a linear beam takes no Newton \
+                     iterations)"
+                        .into(),
+                ));
+            }
+        }
+        return Ok(newton);
+    }
+    if spec.motion != Motion::Fixed {
+        return Err(err(
+            "motion",
+            "a corotational beam is implemented for motion = \"fixed\" only (its frame's \
+             inertial loads and rigid modes are those of the linear beam): use motion = \"fixed\" \
+             or geometry = \"linear\""
+                .into(),
+        ));
+    }
+    if spec.constraints == Constraints::MeanAxis {
+        return Err(err(
+            "constraints",
+            "\"mean-axis\" is not supported with geometry = \"corotational\": use \
+             \"clamped-first\", \"pinned-ends\", \"clamped-ends\" or supports"
+                .into(),
+        ));
+    }
+    if spec.solver != LinearSolver::Cholesky {
+        return Err(err(
+            "solver",
+            "the corotational beam's Newton iterations use the Cholesky factorisation: leave \
+             `solver` out (or \"cholesky\")"
+                .into(),
+        ));
+    }
+    if spec.rayleigh_beta != 0.0 {
+        return Err(err(
+            "rayleigh_beta",
+            "stiffness-proportional damping is not implemented for geometry = \"corotational\" \
+             (the undeformed K would damp rigid rotations): use rayleigh_alpha"
+                .into(),
+        ));
+    }
+    if let Some(t) = b.newton_tolerance {
+        newton.tolerance = t;
+    }
+    if let Some(n) = b.newton_max_iterations {
+        newton.max_iterations = n;
+    }
+    newton.validate().map_err(|m| {
+        let f = if m.starts_with("newton_tolerance") {
+            "beam.newton_tolerance"
+        } else {
+            "beam.newton_max_iterations"
+        };
+        err(f, m)
+    })?;
+    Ok(newton)
 }
 
 /// The nodes a reference names.
