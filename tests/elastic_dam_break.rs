@@ -341,6 +341,32 @@ fn elastic_gate_opens_as_the_antoci_experiment() {
     assert!(g.y.iter().all(|q| q.1.abs() < 0.002));
 }
 
+/// The gate as a corotational (large-deflection) beam, `[bodies.beam]
+/// geometry = "corotational"` on the same case: its tip now rises, but the
+/// tolerance is still missed, so the case keeps the linear beam. Measured
+/// (dp = 0.005/3, relaxation 0.1, 72-86 s on 2 shared cores): x peaks at
+/// 0.032 m at 0.10 s (linear 0.040 m; experiment 0.046 m at 0.16 s) and
+/// swings back to 0.019 m at 0.20 s, RMS 0.0161 m (tolerance 0.0107 m);
+/// the tip rises to 0.0081 m at 0.10 s (experiment 0.017 m), RMS 0.0085 m
+/// (tolerance 0.0058 m; linear 0.0129 m).
+#[test]
+#[ignore]
+fn elastic_gate_as_a_corotational_beam() {
+    let g = gate(|c| {
+        let gate = c.bodies.iter_mut().find(|b| b.name == "gate").unwrap();
+        gate.beam.as_mut().unwrap().geometry = mps_fem::beam::BeamGeometry::Corotational;
+    });
+    let (rx, _, _) = errors(&g.x, &ANTOCI_X);
+    let (ry, _, _) = errors(&g.y, &ANTOCI_Y);
+    println!(
+        "corotational gate: rms x {rx:.5} m (tolerance {GATE_X_TOL}), y {ry:.5} m (tolerance {GATE_Y_TOL})"
+    );
+    // TARGET MISSED (see above); a measured regression guard: the tip
+    // rises (it cannot with the linear beam) and x is no worse than linear.
+    assert!(peak(&g.y).1 > 0.005, "tip rise {:.5} m", peak(&g.y).1);
+    assert!(rx < 0.02 && ry < 0.011, "rms x {rx:.5} m, y {ry:.5} m");
+}
+
 /// The tolerance on the gate (misses: see above).
 #[test]
 #[ignore]
