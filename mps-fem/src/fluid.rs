@@ -6,7 +6,7 @@ use crate::collision;
 use crate::damping::{self, DampingZone};
 use crate::neighbours::{Grid, NeighbourList};
 use crate::operators::Operators;
-use crate::particles::{Kind, Particles, NO_BODY, NO_WALL};
+use crate::particles::{Kind, Particles, NO_WALL};
 use crate::pressure::{Ppe, PpeSolver, SolveReport, NOT_UNKNOWN};
 use crate::reduce;
 use crate::surface;
@@ -381,10 +381,6 @@ impl<const D: usize> Fluid<D> {
                 ops.re_lap,
                 |i| p.kind[i] != Kind::Dummy && !p.free_surface[i],
                 |j| p.kind[j] != Kind::Dummy,
-                // A body's wall particle misses neighbours inside the body
-                // or beyond it (a thin plate): not void, the body's own
-                // side, so they drop out (Neumann) instead.
-                |i| p.body[i] == NO_BODY,
                 |i| {
                     let div = ops.divergence(i, &p.pos, nl, &p.vel);
                     let b = (1.0 - g) * rho / dt * div - g * rho / (dt * dt) * (n[i] - n0) / n0;

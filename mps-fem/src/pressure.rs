@@ -124,7 +124,6 @@ impl Ppe {
     /// `in_laplacian(j)` the particles that count in a Laplacian sum (the
     /// unknowns and the Dirichlet surface particles), `rhs_of(i)` gives the
     /// right-hand side of the scaled equation and `guess(i)` the warm start.
-    /// `void_row(i)` says whether row i takes the void term (`void_n0`).
     #[allow(clippy::too_many_arguments)]
     pub fn assemble<const D: usize>(
         &mut self,
@@ -133,7 +132,6 @@ impl Ppe {
         re_lap: f64,
         is_unknown: impl Fn(usize) -> bool + Sync,
         in_laplacian: impl Fn(usize) -> bool + Sync,
-        void_row: impl Fn(usize) -> bool + Sync,
         rhs_of: impl Fn(usize) -> f64 + Sync,
         guess: impl Fn(usize) -> f64 + Sync,
     ) {
@@ -225,7 +223,7 @@ impl Ppe {
                 cols[s] = k as u32;
                 vals[s] = 0.0;
             }
-            if void_n0 > 0.0 && void_row(i) {
+            if void_n0 > 0.0 {
                 d += (void_n0 - d_all).max(0.0);
             }
             cols[0] = k as u32;
@@ -545,16 +543,7 @@ mod tests {
                 ..Ppe::default()
             };
             ppe.solver = PpeSolver::Jacobi;
-            ppe.assemble(
-                &pos,
-                &nl,
-                re,
-                |_| true,
-                |_| true,
-                |_| true,
-                |_| 1.0,
-                |_| 0.0,
-            );
+            ppe.assemble(&pos, &nl, re, |_| true, |_| true, |_| 1.0, |_| 0.0);
             ppe.diag[ppe.unknown[i] as usize]
         };
         assert!((diag_of(false, centre) - n0).abs() < 1e-12 * n0);
@@ -606,7 +595,6 @@ mod tests {
             &nl,
             re,
             |i| !boundary(i),
-            |_| true,
             |_| true,
             |i| 1.0 + ((i % n) as f64 * 0.3).sin(),
             |_| 0.0,
@@ -746,7 +734,6 @@ mod tests {
                 &nl,
                 1.5,
                 |i| i > 0 && i < n - 1,
-                |_| true,
                 |_| true,
                 |_| 1.0,
                 |_| 0.0,
