@@ -173,3 +173,18 @@ pub fn body_rows(dir: &Path, name: &str) -> Vec<Vec<f64>> {
         })
         .collect()
 }
+
+/// Still-water level: mean over the given x ranges of the highest fluid
+/// particle per dp-wide column, plus dp/2 (the cell's top face).
+pub fn water_level(f: &Frame, dp: f64, ranges: &[(f64, f64)]) -> f64 {
+    let mut tops = std::collections::BTreeMap::<i64, f64>::new();
+    for i in 0..f.kind.len() {
+        let [x, y, _] = f.pos[i];
+        if f.kind[i] == 0 && ranges.iter().any(|(a, b)| x > *a && x < *b) {
+            let c = (x / dp).floor() as i64;
+            let e = tops.entry(c).or_insert(f64::MIN);
+            *e = e.max(y);
+        }
+    }
+    tops.values().sum::<f64>() / tops.len() as f64 + 0.5 * dp
+}

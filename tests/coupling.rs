@@ -3,23 +3,7 @@
 
 mod common;
 use common::*;
-use mps_fem::frame::Frame;
 use mps_fem::run::Outcome;
-
-/// Still-water level: mean over the given x ranges of the highest fluid
-/// particle per dp-wide column, plus dp/2 (the cell's top face).
-fn water_level(f: &Frame, dp: f64, ranges: &[(f64, f64)]) -> f64 {
-    let mut tops = std::collections::BTreeMap::<i64, f64>::new();
-    for i in 0..f.kind.len() {
-        let [x, y, _] = f.pos[i];
-        if f.kind[i] == 0 && ranges.iter().any(|(a, b)| x > *a && x < *b) {
-            let c = (x / dp).floor() as i64;
-            let e = tops.entry(c).or_insert(f64::MIN);
-            *e = e.max(y);
-        }
-    }
-    tops.values().sum::<f64>() / tops.len() as f64 + 0.5 * dp
-}
 
 /// cases/floating-rest.toml: a box of density 500 (0.2 x 0.1 m) starts at
 /// its Archimedes draft (0.05 m) in still water. Tolerance from issue 5:

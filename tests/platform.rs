@@ -4,25 +4,8 @@
 mod common;
 use common::*;
 use mps_fem::case::Case;
-use mps_fem::frame::Frame;
 use mps_fem::run::Outcome;
 use std::path::Path;
-
-/// bodies.csv rows of one body: t, x, y, theta, vx, vy, omega, fx, fy, m.
-fn body_rows(dir: &Path, name: &str) -> Vec<Vec<f64>> {
-    let text = std::fs::read_to_string(dir.join("bodies.csv")).unwrap();
-    text.lines()
-        .skip(1)
-        .filter(|l| l.split(',').nth(1) == Some(name))
-        .map(|l| {
-            l.split(',')
-                .enumerate()
-                .filter(|(i, _)| *i != 1)
-                .map(|(_, s)| s.parse::<f64>().unwrap())
-                .collect()
-        })
-        .collect()
-}
 
 /// nodes.csv rows of one named node: (t, ux, uy, rz).
 fn node_rows(dir: &Path, node: &str) -> Vec<[f64; 4]> {
@@ -40,21 +23,6 @@ fn node_rows(dir: &Path, node: &str) -> Vec<[f64; 4]> {
             [c[0], c[1], c[2], c[3]]
         })
         .collect()
-}
-
-/// Still-water level: mean over the given x ranges of the highest fluid
-/// particle per dp-wide column, plus dp/2 (the cell's top face).
-fn water_level(f: &Frame, dp: f64, ranges: &[(f64, f64)]) -> f64 {
-    let mut tops = std::collections::BTreeMap::<i64, f64>::new();
-    for i in 0..f.kind.len() {
-        let [x, y, _] = f.pos[i];
-        if f.kind[i] == 0 && ranges.iter().any(|(a, b)| x > *a && x < *b) {
-            let c = (x / dp).floor() as i64;
-            let e = tops.entry(c).or_insert(f64::MIN);
-            *e = e.max(y);
-        }
-    }
-    tops.values().sum::<f64>() / tops.len() as f64 + 0.5 * dp
 }
 
 fn nearest_row(rows: &[Vec<f64>], t: f64) -> &Vec<f64> {

@@ -90,11 +90,19 @@ fn wedge_deflection_follows_scolan_and_peak_pressures_table_1() {
     assert!(errors.iter().all(|e| *e < 0.6), "{errors:?}");
 }
 
-/// P3's peak (Pa, time) of a panel run: the 5-step (125 us) average, as
-/// for the wedge.
-fn panel_peak(dir: &std::path::Path) -> (f64, f64) {
+/// P3's peak of a panel run, the 5-step (125 us) average as for the
+/// wedge: its relative error against the paper's 248 kPa, and its time.
+fn panel_error(dir: &std::path::Path) -> (f64, f64) {
     let p = probe_series(dir, "P3");
-    windowed_peak(&p, 5.0 * 2.5e-5, 0.0, f64::MAX)
+    let (peak, t) = windowed_peak(&p, 5.0 * 2.5e-5, 0.0, f64::MAX);
+    let err = peak / 248e3 - 1.0;
+    println!(
+        "P3 peak {:.1} kPa at {:.4} s vs 248 kPa at 0.013 s: {:+.1} %",
+        1e-3 * peak,
+        t,
+        100.0 * err
+    );
+    (err, t)
 }
 
 /// The marine panel at 3 m/s against the paper's P3 peak, 248 kPa at
@@ -111,14 +119,7 @@ fn panel_3ms_p3_peak_matches_the_paper_at_the_default_dp() {
         run_case(&repo().join("cases/panel-3ms.toml"), dir.path(), |_| {}),
         Outcome::Finished
     );
-    let (peak, t) = panel_peak(dir.path());
-    let err = peak / 248e3 - 1.0;
-    println!(
-        "P3 peak {:.1} kPa at {:.4} s vs 248 kPa at 0.013 s: {:+.1} %",
-        1e-3 * peak,
-        t,
-        100.0 * err
-    );
+    let (err, _) = panel_error(dir.path());
     assert!(err.abs() < 0.20, "{:+.1} %", 100.0 * err);
 }
 
@@ -143,14 +144,7 @@ fn panel_3ms_wets_p3_late_and_peaks_near_the_paper_at_a_coarse_dp() {
         }),
         Outcome::Finished
     );
-    let (peak, t) = panel_peak(dir.path());
-    let err = peak / 248e3 - 1.0;
-    println!(
-        "P3 peak {:.1} kPa at {:.4} s vs 248 kPa at 0.013 s: {:+.1} %",
-        1e-3 * peak,
-        t,
-        100.0 * err
-    );
+    let (err, t) = panel_error(dir.path());
     // Wetted after the rigid wedge's 9.1 ms, within 1.5 ms of the paper's.
     assert!((t - 0.013).abs() < 0.0015, "peak at {t} s");
     // ISSUE 5 TOLERANCE (20 %) MISSED at this coarse dp: +21 % measured
