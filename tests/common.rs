@@ -188,3 +188,18 @@ pub fn water_level(f: &Frame, dp: f64, ranges: &[(f64, f64)]) -> f64 {
     }
     tops.values().sum::<f64>() / tops.len() as f64 + 0.5 * dp
 }
+
+/// nodes.csv rows of one named node, of body `body` (any body if empty):
+/// (t, ux, uy, rz) in 2D, body frame.
+pub fn node_rows(dir: &Path, body: &str, node: &str) -> Vec<[f64; 4]> {
+    let text = std::fs::read_to_string(dir.join("nodes.csv")).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .filter(|c| (body.is_empty() || c[1] == body) && c[2] == node)
+        .map(|c| {
+            let v: Vec<f64> = c[3..].iter().map(|s| s.parse().unwrap()).collect();
+            [c[0].parse().unwrap(), v[0], v[1], v[2]]
+        })
+        .collect()
+}

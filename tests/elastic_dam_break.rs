@@ -13,28 +13,6 @@ use common::*;
 use mps_fem::case::Case;
 use mps_fem::frame;
 use mps_fem::run::Outcome;
-use std::path::Path;
-
-/// nodes.csv rows of one named node of one body: (t, ux, uy, rz), body frame.
-fn node_rows(dir: &Path, body: &str, node: &str) -> Vec<[f64; 4]> {
-    let text = std::fs::read_to_string(dir.join("nodes.csv")).unwrap();
-    text.lines()
-        .skip(1)
-        .filter(|l| {
-            let c: Vec<&str> = l.split(',').collect();
-            c[1] == body && c[2] == node
-        })
-        .map(|l| {
-            let c: Vec<f64> = l
-                .split(',')
-                .enumerate()
-                .filter(|(i, _)| *i != 1 && *i != 2)
-                .map(|(_, s)| s.parse().unwrap())
-                .collect();
-            [c[0], c[1], c[2], c[3]]
-        })
-        .collect()
-}
 
 /// The largest value of a series and its time.
 fn peak(s: &[(f64, f64)]) -> (f64, f64) {

@@ -7,24 +7,6 @@ use mps_fem::case::Case;
 use mps_fem::run::Outcome;
 use std::path::Path;
 
-/// nodes.csv rows of one named node: (t, ux, uy, rz).
-fn node_rows(dir: &Path, node: &str) -> Vec<[f64; 4]> {
-    let text = std::fs::read_to_string(dir.join("nodes.csv")).unwrap();
-    text.lines()
-        .skip(1)
-        .filter(|l| l.split(',').nth(2) == Some(node))
-        .map(|l| {
-            let c: Vec<f64> = l
-                .split(',')
-                .enumerate()
-                .filter(|(i, _)| *i != 1 && *i != 2)
-                .map(|(_, s)| s.parse().unwrap())
-                .collect();
-            [c[0], c[1], c[2], c[3]]
-        })
-        .collect()
-}
-
 fn nearest_row(rows: &[Vec<f64>], t: f64) -> &Vec<f64> {
     rows.iter()
         .min_by(|a, b| (a[0] - t).abs().total_cmp(&(b[0] - t).abs()))
@@ -161,7 +143,7 @@ fn dam_break_wave_surges_heaves_pitches_and_bends_the_moored_platform() {
     );
     let mut bend = 0.0f64;
     for n in ["left", "mid", "right"] {
-        let r = node_rows(dir.path(), n);
+        let r = node_rows(dir.path(), "", n);
         assert!(r.len() > 1000, "node {n}");
         let m = r.iter().map(|q| q[2].abs()).fold(0.0f64, f64::max);
         println!("node {n}: largest |uy| {:.3e} m", m);

@@ -277,6 +277,17 @@ impl Newmark {
         Ok(())
     }
 
+    /// a = M^-1 r: the acceleration for the residual force r.
+    fn set_acceleration(&mut self, mut r: Vec<f64>) -> Result<(), NewmarkError> {
+        let mut mf = Cholesky::factor(&self.m)?;
+        mf.solve_in_place(&mut r);
+        if r.iter().any(|x| !x.is_finite()) {
+            return Err(NewmarkError::NonFinite);
+        }
+        self.a = r;
+        Ok(())
+    }
+
     /// The acceleration consistent with the current u, v and load f:
     /// M a = f - C v - K u.
     pub fn initialise(&mut self, f: &[f64]) -> Result<(), NewmarkError> {
@@ -285,13 +296,7 @@ impl Newmark {
         axpy(-1.0, &self.tmp, &mut r);
         self.k.mul_vec(&self.u, &mut self.tmp);
         axpy(-1.0, &self.tmp, &mut r);
-        let mut mf = Cholesky::factor(&self.m)?;
-        mf.solve_in_place(&mut r);
-        if r.iter().any(|x| !x.is_finite()) {
-            return Err(NewmarkError::NonFinite);
-        }
-        self.a = r;
-        Ok(())
+        self.set_acceleration(r)
     }
 
     /// One step of length `self.dt` to the load `f` at the step's end.
@@ -445,13 +450,7 @@ impl Newmark {
         let mut r: Vec<f64> = f.iter().zip(&fint).map(|(a, b)| a - b).collect();
         self.c.mul_vec(&self.v, &mut self.tmp);
         axpy(-1.0, &self.tmp, &mut r);
-        let mut mf = Cholesky::factor(&self.m)?;
-        mf.solve_in_place(&mut r);
-        if r.iter().any(|x| !x.is_finite()) {
-            return Err(NewmarkError::NonFinite);
-        }
-        self.a = r;
-        Ok(())
+        self.set_acceleration(r)
     }
 
     /// Static equilibrium f_int(u) = f of a nonlinear structure, as the
