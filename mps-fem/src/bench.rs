@@ -218,8 +218,10 @@ pub struct StructureBenchRow {
 }
 
 /// The structural steps the coupled runs take: the paper's 40 x 4 x 10
-/// hexahedral box (Section 4.1) and a 112-element 3D ship beam (Section
-/// 4.2.3), each with frame inertial loads and a load change every step.
+/// hexahedral box (Section 4.1; with mass-proportional Rayleigh damping,
+/// and again with stiffness-proportional damping) and a 112-element 3D
+/// ship beam (Section 4.2.3), each with frame inertial loads and a load
+/// change every step.
 pub fn bench_structures(steps: usize) -> Vec<StructureBenchRow> {
     use crate::beam::{Beam, BeamSection, BeamTheory, MassModel};
     use crate::body::{BodyLoads, Constraints, Elastic, ElasticModel, FrameState, NodalLoad};
@@ -259,7 +261,13 @@ pub fn bench_structures(steps: usize) -> Vec<StructureBenchRow> {
         .expect("bench beam builds"),
     );
     let mut rows = Vec::new();
-    for (name, model) in [("hex box 40x4x10", hex), ("ship beam 112 el.", ship)] {
+    // Rayleigh (alpha, beta) of Eq. 15: mass-proportional damping costs no
+    // product of its own; stiffness-proportional damping adds one with K.
+    for (name, model, rayleigh) in [
+        ("hex box 40x4x10", hex.clone(), (1.0, 0.0)),
+        ("hex box, beta K", hex, (0.0, 1e-4)),
+        ("ship beam 112 el.", ship, (1.0, 0.0)),
+    ] {
         let mut times = [0.0; 3];
         for (k, solver) in [LinearSolver::Cholesky, LinearSolver::Bicgstab]
             .into_iter()
@@ -272,7 +280,7 @@ pub fn bench_structures(steps: usize) -> Vec<StructureBenchRow> {
                 Constraints::PinnedEnds,
                 &[],
                 Vector3::zeros(),
-                (0.0, 1e-4),
+                rayleigh,
                 NewmarkParams::default(),
                 solver,
                 5e-4,

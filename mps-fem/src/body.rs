@@ -207,6 +207,9 @@ pub struct Elastic {
     /// Full mass matrix and unit-density mass matrix (for loads).
     pub m_full: Csr,
     pub m_unit: Csr,
+    /// The entries of `m_full` in a free row (index in `free`) and a fixed
+    /// column (full numbering): the fixed DOFs' share of an inertial load.
+    m_free_fixed: Vec<(usize, usize, f64)>,
     pub newmark: Newmark,
     /// Newton settings of a corotational beam (unused by linear models).
     pub newton: NewtonSettings,
@@ -459,6 +462,18 @@ impl Elastic {
         let free: Vec<usize> = (0..n).filter(|&d| !fixed[d]).collect();
         let k_full = model.stiffness();
         let m_full = model.mass_matrix();
+        let m_free_fixed = free
+            .iter()
+            .enumerate()
+            .flat_map(|(r, &d)| {
+                let (c, v) = m_full.row(d);
+                c.iter()
+                    .zip(v)
+                    .filter(|&(&j, _)| fixed[j])
+                    .map(move |(&j, &x)| (r, j, x))
+                    .collect::<Vec<_>>()
+            })
+            .collect();
         let m_unit = model.unit_mass_matrix();
         let newmark = Newmark::new(
             m_full.submatrix(&free),
@@ -516,6 +531,7 @@ impl Elastic {
             constraints,
             free,
             r0,
+            m_free_fixed,
             m_full,
             m_unit,
             newmark,
@@ -606,6 +622,24 @@ impl Elastic {
     /// The load vector (full DOFs, body axes) at time t: applied loads,
     /// gravity and the frame's inertial loads.
     pub fn load(&self, frame: &FrameState, loads: &BodyLoads, when: LoadTime) -> Vec<f64> {
+        let (acc, mut f) = self.load_parts(frame, loads, when);
+        let ma = Self::times(&self.m_full, &acc);
+        for (a, b) in f.iter_mut().zip(ma) {
+            *a -= b;
+        }
+        f
+    }
+
+    /// The load in two parts (full DOFs, body axes): the frame acceleration
+    /// field `acc` whose inertial load is `-M acc` (Eqs. 21-22; gravity
+    /// enters as the opposite of a frame acceleration), and the applied
+    /// loads.
+    fn load_parts(
+        &self,
+        frame: &FrameState,
+        loads: &BodyLoads,
+        when: LoadTime,
+    ) -> (Vec<f64>, Vec<f64>) {
         let m = &self.model;
         let rt = frame.rotation.transpose();
         let mut f = vec![0.0; m.n_dofs()];
@@ -614,8 +648,6 @@ impl Elastic {
                 *a += s * b;
             }
         };
-        // Frame acceleration field at the nodes, body axes; gravity enters
-        // as the opposite of a frame acceleration.
         let ac = rt * (frame.acceleration - loads.gravity);
         let al = rt * frame.angular_acceleration;
         let om = rt * frame.omega;
@@ -632,7 +664,6 @@ impl Elastic {
             },
             al,
         );
-        add(Self::times(&self.m_full, &acc), -1.0);
         for d in &loads.distributed {
             if when.on(d.from, d.until) {
                 let q = rt * d.load;
@@ -668,7 +699,7 @@ impl Elastic {
                 }
             }
         }
-        f
+        (acc, f)
     }
 
     /// Total force and moment (global, about the cg) of the applied loads.
@@ -743,10 +774,18 @@ impl Elastic {
         loads: &BodyLoads,
         t: f64,
     ) -> Result<(), NewmarkError> {
-        let f = self.reduce(&self.load(frame, loads, LoadTime::At(t)));
         let Some(beam) = self.model.corotational() else {
-            return self.newmark.step(&f);
+            // -M acc joins Newmark's own mass product: reduced, -M_ff acc_f
+            // there and -M_fc acc_c here (the few fixed DOFs' coupling).
+            let (acc, f) = self.load_parts(frame, loads, LoadTime::At(t));
+            let mut f = self.reduce(&f);
+            for &(r, c, v) in &self.m_free_fixed {
+                f[r] -= v * acc[c];
+            }
+            let g: Vec<f64> = self.free.iter().map(|&d| -acc[d]).collect();
+            return self.newmark.step_with_mass_load(&f, &g);
         };
+        let f = self.reduce(&self.load(frame, loads, LoadTime::At(t)));
         let mut internal = corotational_internal(beam, &self.free);
         let it = self
             .newmark
@@ -1068,5 +1107,70 @@ impl Body {
             }
         }
         bf
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::beam::MassModel;
+    use crate::hexahedron::{HexMaterial, HexMesh, Solid};
+    use crate::newmark::{LinearSolver, NewmarkParams};
+
+    /// The step's inertial load through Newmark's own mass product (and the
+    /// fixed DOFs' share) equals the load vector of [`Elastic::load`]
+    /// stepped the plain way, on a split-envelope hexahedral solid in a
+    /// rotating, accelerating frame.
+    #[test]
+    fn the_shared_mass_product_steps_as_the_full_load() {
+        let model = ElasticModel::Solid(Solid {
+            mesh: HexMesh::block([0.0; 3], [0.4, 0.04, 0.1], [40, 4, 4]),
+            material: HexMaterial {
+                youngs_modulus: 1e6,
+                poisson_ratio: 0.3,
+                density: 625.0,
+            },
+            mass: MassModel::Consistent,
+        });
+        let mut a = Elastic::new(
+            "box",
+            model,
+            Constraints::PinnedEnds,
+            &[],
+            Vector3::new(0.2, 0.02, 0.05),
+            (2.0, 0.0),
+            NewmarkParams::default(),
+            LinearSolver::Cholesky,
+            5e-4,
+        )
+        .unwrap();
+        let mut b = a.clone();
+        let loads = BodyLoads {
+            gravity: Vector3::new(0.0, 0.0, -9.81),
+            ..Default::default()
+        };
+        for s in 1..=30 {
+            let t = s as f64 * 5e-4;
+            let frame = FrameState {
+                rotation: nalgebra::Rotation3::from_euler_angles(0.1 * t, 0.3 * t, 0.2)
+                    .into_inner(),
+                acceleration: Vector3::new(0.3, 0.0, 0.1 * t),
+                angular_acceleration: Vector3::new(0.0, 0.02, 0.01),
+                omega: Vector3::new(0.05, 0.4, 0.0),
+            };
+            a.step(&frame, &loads, t).unwrap();
+            let f = b.reduce(&b.load(&frame, &loads, LoadTime::At(t)));
+            b.newmark.step(&f).unwrap();
+        }
+        let scale = b.newmark.u.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        let diff = a
+            .newmark
+            .u
+            .iter()
+            .zip(&b.newmark.u)
+            .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+        assert!(scale > 1e-9, "the loads bend the box: {scale:e}");
+        assert!(diff <= 1e-9 * scale, "{diff:e} of {scale:e}");
+        assert!(!a.m_free_fixed.is_empty(), "pinned ends fix some DOFs");
     }
 }

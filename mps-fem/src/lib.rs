@@ -42,6 +42,7 @@ pub mod collision;
 pub mod coupling;
 pub mod damping;
 pub mod deformation;
+pub mod envelope;
 pub mod fluid;
 pub mod frame;
 pub mod front;

@@ -7,6 +7,7 @@
 //! one back-substitution. The paper's solver, BiCGSTAB, stays available as a
 //! cross-check (`LinearSolver::Bicgstab`).
 
+use crate::envelope::EnvelopeCholesky;
 use crate::sparse::{bicgstab, Cholesky, Csr, FactorError};
 use serde::{Deserialize, Serialize};
 
@@ -171,6 +172,30 @@ fn axpy(s: f64, x: &[f64], y: &mut [f64]) {
     }
 }
 
+/// The factor of the effective stiffness: faer's sparse Cholesky, or for a
+/// band-ordered solid the envelope Cholesky solved on both cores.
+#[derive(Clone, Debug)]
+enum Factor {
+    Sparse(Cholesky),
+    Envelope(EnvelopeCholesky),
+}
+
+impl Factor {
+    fn solve_in_place(&mut self, b: &mut [f64]) {
+        match self {
+            Factor::Sparse(c) => c.solve_in_place(b),
+            Factor::Envelope(c) => c.solve_in_place(b),
+        }
+    }
+
+    fn factor_len(&self) -> usize {
+        match self {
+            Factor::Sparse(c) => c.factor_len(),
+            Factor::Envelope(c) => c.factor_len(),
+        }
+    }
+}
+
 /// Eq. 14 on the free DOFs of one structure: matrices, state and the
 /// factorised effective stiffness.
 #[derive(Clone, Debug)]
@@ -184,7 +209,7 @@ pub struct Newmark {
     pub c: Csr,
     pub dt: f64,
     keff: Csr,
-    factor: Option<Cholesky>,
+    factor: Option<Factor>,
     pub u: Vec<f64>,
     pub v: Vec<f64>,
     pub a: Vec<f64>,
@@ -260,15 +285,17 @@ impl Newmark {
             LinearSolver::Cholesky => {
                 let amd = Cholesky::factor(&self.keff)?;
                 match &self.order {
+                    // The envelope's rows are contiguous and its two halves
+                    // are solved at once: it wins unless it fills far more.
                     Some(o) => {
-                        let band = Cholesky::factor_ordered(&self.keff, Some(o))?;
-                        Some(if band.factor_len() < amd.factor_len() {
-                            band
+                        let band = EnvelopeCholesky::factor(&self.keff, o)?;
+                        Some(if band.factor_len() < 3 * amd.factor_len() / 2 {
+                            Factor::Envelope(band)
                         } else {
-                            amd
+                            Factor::Sparse(amd)
                         })
                     }
-                    None => Some(amd),
+                    None => Some(Factor::Sparse(amd)),
                 }
             }
             LinearSolver::Bicgstab => None,
@@ -301,15 +328,31 @@ impl Newmark {
 
     /// One step of length `self.dt` to the load `f` at the step's end.
     pub fn step(&mut self, f: &[f64]) -> Result<(), NewmarkError> {
+        self.step_with_mass_load(f, &[])
+    }
+
+    /// One step to the load `f + M g` (`g` empty: none): an inertial load
+    /// `M g` shares the step's own mass product instead of taking another.
+    pub fn step_with_mass_load(&mut self, f: &[f64], g: &[f64]) -> Result<(), NewmarkError> {
         let n = self.n();
         let [a0, a1, a2, a3, a4, a5] = coefficients(self.params, self.dt);
-        // rhs = f + M (a0 u + a2 v + a3 a) + C (a1 u + a4 v + a5 a)
+        // rhs = f + M (a0 u + a2 v + a3 a + g) + C (a1 u + a4 v + a5 a)
         for i in 0..n {
             self.tmp[i] = a0 * self.u[i] + a2 * self.v[i] + a3 * self.a[i];
         }
+        if !g.is_empty() {
+            axpy(1.0, g, &mut self.tmp);
+        }
+        let (alpha, beta) = self.rayleigh;
+        if beta == 0.0 && alpha != 0.0 {
+            // C = alpha M (Eq. 15): one mass product carries both terms.
+            for i in 0..n {
+                self.tmp[i] += alpha * (a1 * self.u[i] + a4 * self.v[i] + a5 * self.a[i]);
+            }
+        }
         self.m.mul_vec(&self.tmp, &mut self.rhs);
         axpy(1.0, f, &mut self.rhs);
-        if self.rayleigh != (0.0, 0.0) {
+        if beta != 0.0 {
             let mut w = vec![0.0; n];
             for i in 0..n {
                 self.tmp[i] = a1 * self.u[i] + a4 * self.v[i] + a5 * self.a[i];

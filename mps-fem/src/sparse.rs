@@ -182,7 +182,8 @@ impl Csr {
         Ok(())
     }
 
-    fn row(&self, i: usize) -> (&[usize], &[f64]) {
+    /// Column indices and values of row i.
+    pub fn row(&self, i: usize) -> (&[usize], &[f64]) {
         let (s, e) = (self.row_ptr[i], self.row_ptr[i + 1]);
         (&self.col[s..e], &self.val[s..e])
     }
@@ -191,11 +192,25 @@ impl Csr {
     ///
     /// # Panics
     /// If `x` or `y` is not of length n.
+    ///
+    /// Rows are shared among rayon's threads in blocks when the matrix is
+    /// large (each row's sum is the same whatever the thread count).
     pub fn mul_vec(&self, x: &[f64], y: &mut [f64]) {
+        use rayon::prelude::*;
         assert!(x.len() == self.n && y.len() == self.n, "mul_vec: length");
-        for (i, yi) in y.iter_mut().enumerate() {
-            let (c, v) = self.row(i);
-            *yi = c.iter().zip(v).map(|(&j, &a)| a * x[j]).sum();
+        const BLOCK: usize = 1024;
+        let rows = |i0: usize, ys: &mut [f64]| {
+            for (k, yi) in ys.iter_mut().enumerate() {
+                let (c, v) = self.row(i0 + k);
+                *yi = c.iter().zip(v).map(|(&j, &a)| a * x[j]).sum();
+            }
+        };
+        if self.nnz() < 64 * BLOCK {
+            rows(0, y);
+        } else {
+            y.par_chunks_mut(BLOCK)
+                .enumerate()
+                .for_each(|(b, ys)| rows(b * BLOCK, ys));
         }
     }
 

@@ -1,0 +1,462 @@
+//! Envelope (profile) Cholesky for band-ordered solids: the structural
+//! step's back-substitution (Eq. 14 with Newmark's effective stiffness) on
+//! both cores.
+//!
+//! A slender hexahedral body ordered along its length has a band matrix;
+//! storing each row of L from its first nonzero column on (the envelope)
+//! holds fewer entries than faer's supernodal factor (40 x 4 x 10 box:
+//! 1.21 M against 1.48 M) and every solve is a stream of contiguous dot
+//! products and axpys. The matrix is split by a separator S, the DOFs of
+//! the second half joined to the first: the first half A (in band order)
+//! and the second half B (in reverse band order) have no entries between
+//! them, so their forward and backward substitutions run at once on two
+//! threads, and only the few rows of S, last, are sequential. Results do
+//! not depend on the thread count.
+
+use crate::sparse::{Csr, FactorError, SINGULAR_PIVOT_RATIO};
+
+/// Fewer unknowns than this are not split (the thread hand-off would cost
+/// more than the half solve saves).
+const SPLIT_MIN: usize = 2000;
+
+/// A row of L: up to two column ranges `[start, end)`, the last one ending
+/// with the diagonal, stored one after the other from `offset`.
+#[derive(Clone, Debug)]
+struct Row {
+    segs: [(usize, usize); 2],
+    offset: usize,
+}
+
+impl Row {
+    fn segments(&self) -> impl Iterator<Item = (usize, usize, usize)> + '_ {
+        let mut off = self.offset;
+        self.segs.iter().filter(|s| s.1 > s.0).map(move |&(a, b)| {
+            let o = off;
+            off += b - a;
+            (a, b, o)
+        })
+    }
+}
+
+/// `L L^T = P A P^T` in envelope storage with an optional two-way split.
+#[derive(Clone, Debug)]
+pub struct EnvelopeCholesky {
+    /// `perm[k]`: the original row eliminated k-th.
+    perm: Vec<usize>,
+    rows: Vec<Row>,
+    val: Vec<f64>,
+    /// Rows `0..na` (A) and `na..na + nb` (B) are independent; the rest is S.
+    na: usize,
+    nb: usize,
+    /// Columns of L below the diagonal in A and B (`(offset, length)`,
+    /// rows i + 1 on, zeros where a row starts later): the backward pass
+    /// is then dot products too.
+    cols: Vec<(usize, usize)>,
+    cval: Vec<f64>,
+    work: Vec<f64>,
+}
+
+/// A contiguous dot product with eight accumulators (vectorises).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut s = [0.0; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..8 {
+            s[k] += x[k] * y[k];
+        }
+    }
+    let mut t = ((s[0] + s[4]) + (s[1] + s[5])) + ((s[2] + s[6]) + (s[3] + s[7]));
+    for (x, y) in ra.iter().zip(rb) {
+        t += x * y;
+    }
+    t
+}
+
+/// The split of a band order: A the first half, S the DOFs of the second
+/// half with an entry in A, B the rest of the second half (reversed, so
+/// that its rows next to S come last). Returns the new order and the sizes
+/// of A and B, or the order unsplit when the separator is not small.
+fn split(a: &Csr, order: &[usize]) -> (Vec<usize>, usize, usize) {
+    let n = order.len();
+    if n < SPLIT_MIN {
+        return (order.to_vec(), n, 0);
+    }
+    let half = n / 2;
+    let mut in_a = vec![false; n];
+    for &d in &order[..half] {
+        in_a[d] = true;
+    }
+    let touches_a = |d: usize| a.row(d).0.iter().any(|&j| in_a[j]);
+    let (s, b): (Vec<usize>, Vec<usize>) = order[half..].iter().partition(|&&d| touches_a(d));
+    if s.len() > n / 8 {
+        return (order.to_vec(), n, 0);
+    }
+    let mut out = order[..half].to_vec();
+    let nb = b.len();
+    out.extend(b.into_iter().rev());
+    out.extend(s);
+    (out, half, nb)
+}
+
+/// The column envelopes of the single-range rows `0..nab`: column i holds
+/// L_ki for k = i + 1 ..= the last row whose range covers i.
+fn columns(rows: &[Row], val: &[f64], nab: usize) -> (Vec<(usize, usize)>, Vec<f64>) {
+    let mut last: Vec<usize> = (0..nab).collect();
+    for (k, r) in rows[..nab].iter().enumerate() {
+        for l in &mut last[r.segs[1].0..k] {
+            *l = (*l).max(k);
+        }
+    }
+    let mut cols = Vec::with_capacity(nab);
+    let mut offset = 0;
+    for (i, &l) in last.iter().enumerate() {
+        cols.push((offset, l - i));
+        offset += l - i;
+    }
+    let mut cval = vec![0.0; offset];
+    for (k, r) in rows[..nab].iter().enumerate() {
+        let s = r.segs[1].0;
+        for (j, &v) in (s..k).zip(&val[r.offset..r.offset + k - s]) {
+            cval[cols[j].0 + k - j - 1] = v;
+        }
+    }
+    (cols, cval)
+}
+
+impl EnvelopeCholesky {
+    /// Factorises the symmetric positive definite `a` eliminating in `order`
+    /// (a band order along the body; `order[k]` is the row eliminated k-th).
+    /// Refuses what [`crate::sparse::Cholesky`] refuses: broken or
+    /// non-symmetric input, non-positive and vanishing pivots.
+    pub fn factor(a: &Csr, order: &[usize]) -> Result<EnvelopeCholesky, FactorError> {
+        a.check().map_err(FactorError::Invalid)?;
+        if a.val.iter().any(|v| !v.is_finite()) {
+            return Err(FactorError::Invalid("a non-finite entry".into()));
+        }
+        if !a.is_symmetric(1e-12) {
+            return Err(FactorError::NotSymmetric);
+        }
+        let n = a.n;
+        let mut seen = vec![false; n];
+        if order.len() != n
+            || order
+                .iter()
+                .any(|&k| k >= n || std::mem::replace(&mut seen[k], true))
+        {
+            return Err(FactorError::Invalid(
+                "the ordering is not a permutation".into(),
+            ));
+        }
+        let (perm, na, nb) = split(a, order);
+        let mut inv = vec![0usize; n];
+        for (k, &p) in perm.iter().enumerate() {
+            inv[p] = k;
+        }
+        // Envelope of each row: in A or B one range; in S a range in A's
+        // columns and one from B's (or S's) first column to the diagonal.
+        let nab = na + nb;
+        let mut rows = Vec::with_capacity(n);
+        let mut offset = 0;
+        for (i, &old) in perm.iter().enumerate() {
+            let cols = a.row(old).0.iter().map(|&j| inv[j]).filter(|&j| j <= i);
+            let segs = if i < nab {
+                let first = cols.min().unwrap_or(i);
+                [(i, i), (first, i + 1)]
+            } else {
+                let (mut fa, mut fb) = (na, nab);
+                for j in cols {
+                    if j < na {
+                        fa = fa.min(j);
+                    } else {
+                        fb = fb.min(j);
+                    }
+                }
+                [(fa, na), (fb, i + 1)]
+            };
+            let len: usize = segs.iter().map(|s| s.1 - s.0).sum();
+            rows.push(Row { segs, offset });
+            offset += len;
+        }
+        let mut val = vec![0.0; offset];
+        let at = |r: &Row, j: usize| {
+            r.segments()
+                .find(|&(s, e, _)| j >= s && j < e)
+                .map(|(s, _, o)| o + j - s)
+        };
+        for (i, &old) in perm.iter().enumerate() {
+            let (c, v) = a.row(old);
+            for (&j, &x) in c.iter().zip(v) {
+                let j = inv[j];
+                if j <= i {
+                    let p = at(&rows[i], j).expect("the envelope holds the pattern");
+                    val[p] = x;
+                }
+            }
+        }
+        // Row-by-row (Crout) elimination: L_ij = (A_ij - L_i. L_j.) / L_jj.
+        for i in 0..n {
+            let ri = rows[i].clone();
+            for (s, e, o) in ri.segments() {
+                for j in s..e {
+                    let mut sum = val[o + j - s];
+                    for (si, ei, oi) in ri.segments() {
+                        for (sj, ej, oj) in rows[j].segments() {
+                            let lo = si.max(sj);
+                            let hi = ei.min(ej).min(j);
+                            if lo < hi {
+                                sum -= dot(
+                                    &val[oi + lo - si..oi + hi - si],
+                                    &val[oj + lo - sj..oj + hi - sj],
+                                );
+                            }
+                        }
+                    }
+                    if j < i {
+                        let rj = &rows[j];
+                        let diag =
+                            rj.offset + rj.segments().map(|(a, b, _)| b - a).sum::<usize>() - 1;
+                        val[o + j - s] = sum / val[diag];
+                    } else {
+                        let orig = a.get(perm[i], perm[i]);
+                        if sum.is_nan() || sum <= 0.0 {
+                            return Err(FactorError::NotPositiveDefinite { pivot: i });
+                        }
+                        let ratio = sum / orig;
+                        if ratio.is_nan() || ratio <= SINGULAR_PIVOT_RATIO {
+                            return Err(FactorError::Singular {
+                                dof: perm[i],
+                                ratio,
+                            });
+                        }
+                        val[o + j - s] = sum.sqrt();
+                    }
+                }
+            }
+        }
+        let (cols, cval) = columns(&rows, &val, nab);
+        Ok(EnvelopeCholesky {
+            perm,
+            rows,
+            val,
+            na,
+            nb,
+            cols,
+            cval,
+            work: vec![0.0; n],
+        })
+    }
+
+    /// Stored entries of L.
+    pub fn factor_len(&self) -> usize {
+        self.val.len()
+    }
+
+    /// Unknowns in each of the two halves solved at once (0 and all when
+    /// the matrix was not split), and in the separator.
+    pub fn split_sizes(&self) -> (usize, usize, usize) {
+        (self.na, self.nb, self.perm.len() - self.na - self.nb)
+    }
+
+    /// Forward substitution of rows `range` (one range each, inside `x`,
+    /// whose first entry is column `base`).
+    fn forward(rows: &[Row], val: &[f64], x: &mut [f64], base: usize) {
+        for (k, r) in rows.iter().enumerate() {
+            let i = base + k;
+            let (s, e) = r.segs[1];
+            let row = &val[r.offset..r.offset + e - s];
+            let sum = dot(&row[..i - s], &x[s - base..i - base]);
+            x[i - base] = (x[i - base] - sum) / row[i - s];
+        }
+    }
+
+    /// Backward substitution (L^T) of single-range rows, last first, by the
+    /// column envelopes `cols` (indices relative to `base`).
+    fn backward(
+        rows: &[Row],
+        val: &[f64],
+        cols: &[(usize, usize)],
+        cval: &[f64],
+        x: &mut [f64],
+        base: usize,
+    ) {
+        for (k, (r, &(o, len))) in rows.iter().zip(cols).enumerate().rev() {
+            let i = base + k;
+            let (s, e) = r.segs[1];
+            let diag = val[r.offset + e - s - 1];
+            let sum = dot(&cval[o..o + len], &x[k + 1..k + 1 + len]);
+            x[k] = (x[k] - sum) / diag;
+            debug_assert_eq!(e, i + 1);
+        }
+    }
+
+    /// Overwrites `b` with the solution of A x = b.
+    ///
+    /// # Panics
+    /// If `b.len()` is not the matrix dimension.
+    pub fn solve_in_place(&mut self, b: &mut [f64]) {
+        let n = self.perm.len();
+        assert_eq!(b.len(), n, "EnvelopeCholesky::solve_in_place: length");
+        let x = &mut self.work;
+        for (xk, &p) in x.iter_mut().zip(&self.perm) {
+            *xk = b[p];
+        }
+        let (na, nab) = (self.na, self.na + self.nb);
+        let (val, rows) = (&self.val, &self.rows);
+        {
+            let (xa, rest) = x.split_at_mut(na);
+            let xb = &mut rest[..nab - na];
+            rayon::join(
+                || Self::forward(&rows[..na], val, xa, 0),
+                || Self::forward(&rows[na..nab], val, xb, na),
+            );
+        }
+        for i in nab..n {
+            let r = &rows[i];
+            let mut sum = 0.0;
+            let mut diag = 0.0;
+            for (s, e, o) in r.segments() {
+                let hi = e.min(i);
+                sum += dot(&val[o..o + hi - s], &x[s..hi]);
+                if e == i + 1 {
+                    diag = val[o + i - s];
+                }
+            }
+            x[i] = (x[i] - sum) / diag;
+        }
+        for i in (nab..n).rev() {
+            let r = &rows[i];
+            let segs: Vec<_> = r.segments().collect();
+            let (s, _, o) = segs[segs.len() - 1];
+            let xi = x[i] / val[o + i - s];
+            x[i] = xi;
+            for (s, e, o) in segs {
+                let hi = e.min(i);
+                for (y, l) in x[s..hi].iter_mut().zip(&val[o..o + hi - s]) {
+                    *y -= xi * l;
+                }
+            }
+        }
+        {
+            let (xa, rest) = x.split_at_mut(na);
+            let xb = &mut rest[..nab - na];
+            let (cols, cval) = (&self.cols, &self.cval);
+            rayon::join(
+                || Self::backward(&rows[..na], val, &cols[..na], cval, xa, 0),
+                || Self::backward(&rows[na..nab], val, &cols[na..nab], cval, xb, na),
+            );
+        }
+        for (xk, &p) in x.iter().zip(&self.perm) {
+            b[p] = *xk;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sparse::{Cholesky, Triplets};
+
+    /// A 3D grid graph Laplacian (degree on the diagonal) plus a diagonal
+    /// shift: SPD with a band structure for shift > 0, singular at 0.
+    fn grid(nx: usize, ny: usize, nz: usize, shift: f64) -> Csr {
+        let id = |i: usize, j: usize, k: usize| i + nx * (j + ny * k);
+        let n = nx * ny * nz;
+        let mut t = Triplets::new(n);
+        let mut degree = vec![shift; n];
+        for k in 0..nz {
+            for j in 0..ny {
+                for i in 0..nx {
+                    let p = id(i, j, k);
+                    let mut link = |q: usize| {
+                        t.add(p, q, -1.0);
+                        t.add(q, p, -1.0);
+                        degree[p] += 1.0;
+                        degree[q] += 1.0;
+                    };
+                    if i + 1 < nx {
+                        link(id(i + 1, j, k));
+                    }
+                    if j + 1 < ny {
+                        link(id(i, j + 1, k));
+                    }
+                    if k + 1 < nz {
+                        link(id(i, j, k + 1));
+                    }
+                }
+            }
+        }
+        for (p, d) in degree.into_iter().enumerate() {
+            t.add(p, p, d);
+        }
+        Csr::from_triplets(&t)
+    }
+
+    fn check_against_faer(nx: usize, ny: usize, nz: usize) -> (usize, usize, usize) {
+        let a = grid(nx, ny, nz, 0.01);
+        let n = a.n;
+        // Band order along the long axis x (index order is x fastest).
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by_key(|&p| (p % nx, p / nx));
+        let mut env = EnvelopeCholesky::factor(&a, &order).unwrap();
+        let mut faer = Cholesky::factor(&a).unwrap();
+        let b: Vec<f64> = (0..n).map(|i| ((i * 37) % 17) as f64 - 8.0).collect();
+        let (mut x, mut y) = (b.clone(), b.clone());
+        env.solve_in_place(&mut x);
+        faer.solve_in_place(&mut y);
+        let scale = y.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let err = x
+            .iter()
+            .zip(&y)
+            .fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
+        assert!(
+            err < 1e-12 * scale,
+            "envelope vs faer: {err:e} of {scale:e}"
+        );
+        // And the residual itself.
+        let mut r = vec![0.0; n];
+        a.mul_vec(&x, &mut r);
+        let res = r
+            .iter()
+            .zip(&b)
+            .fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
+        assert!(res < 1e-10, "residual {res:e}");
+        env.split_sizes()
+    }
+
+    #[test]
+    fn a_small_band_is_solved_unsplit() {
+        let (na, nb, ns) = check_against_faer(20, 3, 4);
+        assert_eq!((na, nb, ns), (240, 0, 0));
+    }
+
+    #[test]
+    fn a_long_band_is_split_in_two_halves_and_a_thin_separator() {
+        let (na, nb, ns) = check_against_faer(200, 4, 5);
+        assert_eq!(na, 2000);
+        // The separator is one slab of the grid (4 x 5 nodes).
+        assert_eq!(ns, 20);
+        assert_eq!(nb, 4000 - na - ns);
+    }
+
+    #[test]
+    fn singular_and_indefinite_matrices_are_refused() {
+        // Laplacian without shift on a free grid: singular (constant mode).
+        let a = grid(50, 3, 3, 0.0);
+        let order: Vec<usize> = (0..a.n).collect();
+        assert!(matches!(
+            EnvelopeCholesky::factor(&a, &order),
+            Err(FactorError::Singular { .. }) | Err(FactorError::NotPositiveDefinite { .. })
+        ));
+        let b = grid(10, 2, 2, -3.0);
+        let order: Vec<usize> = (0..b.n).collect();
+        assert!(matches!(
+            EnvelopeCholesky::factor(&b, &order),
+            Err(FactorError::NotPositiveDefinite { .. })
+        ));
+        assert!(matches!(
+            EnvelopeCholesky::factor(&b, &[0, 0, 1]),
+            Err(FactorError::Invalid(_))
+        ));
+    }
+}
