@@ -1173,4 +1173,75 @@ mod tests {
         assert!(diff <= 1e-9 * scale, "{diff:e} of {scale:e}");
         assert!(!a.m_free_fixed.is_empty(), "pinned ends fix some DOFs");
     }
+
+    /// The envelope factor's single-precision entries against BiCGSTAB in
+    /// f64 (to 1e-12) on the paper's 40 x 4 x 10 box under a moving frame
+    /// and a tip load, E from 0.1 to 10 MPa: the f32 rounding is a fixed
+    /// perturbation of K_eff of order kappa 2^-24, so the histories agree
+    /// to kappa 2^-24, kappa about 100 here (bound: 1e-5 of the largest
+    /// displacement; measured 1.2e-6 and 6.7e-7).
+    #[test]
+    fn the_single_precision_envelope_steps_as_bicgstab_in_double() {
+        for e in [1e5, 1e7] {
+            let model = ElasticModel::Solid(Solid {
+                mesh: HexMesh::block([0.0; 3], [0.4, 0.04, 0.1], [40, 4, 10]),
+                material: HexMaterial {
+                    youngs_modulus: e,
+                    poisson_ratio: 0.3,
+                    density: 625.0,
+                },
+                mass: MassModel::Consistent,
+            });
+            let make = |solver| {
+                Elastic::new(
+                    "box",
+                    model.clone(),
+                    Constraints::PinnedEnds,
+                    &[],
+                    Vector3::new(0.2, 0.02, 0.05),
+                    (1.0, 0.0),
+                    NewmarkParams::default(),
+                    solver,
+                    5e-4,
+                )
+                .unwrap()
+            };
+            let (mut a, mut b) = (make(LinearSolver::Cholesky), make(LinearSolver::Bicgstab));
+            let mut worst = 0.0f64;
+            let mut scale = 0.0f64;
+            for s in 1..=40 {
+                let t = s as f64 * 5e-4;
+                let loads = BodyLoads {
+                    gravity: Vector3::new(0.0, 0.0, -9.81),
+                    nodal: vec![NodalLoad {
+                        node: 40,
+                        force: Vector3::new(0.0, 0.0, 2.0 * (300.0 * t).sin()),
+                        moment: Vector3::zeros(),
+                        from: 0.0,
+                        until: f64::INFINITY,
+                    }],
+                    ..Default::default()
+                };
+                let frame = FrameState {
+                    rotation: Matrix3::identity(),
+                    acceleration: Vector3::new(0.0, 0.0, 0.5),
+                    angular_acceleration: Vector3::new(0.0, 0.1, 0.0),
+                    omega: Vector3::new(0.0, 0.3, 0.0),
+                };
+                a.step(&frame, &loads, t).unwrap();
+                b.step(&frame, &loads, t).unwrap();
+                for (x, y) in a.newmark.u.iter().zip(&b.newmark.u) {
+                    worst = worst.max((x - y).abs());
+                    scale = scale.max(y.abs());
+                }
+            }
+            assert!(a.newmark.factor_len() > 1_000_000, "the envelope factor");
+            assert!(scale > 1e-8, "E = {e}: the box moves: {scale:e}");
+            println!(
+                "E = {e:e}: single envelope vs BiCGSTAB {:.1e} of the largest u",
+                worst / scale
+            );
+            assert!(worst < 1e-5 * scale, "E = {e}: {worst:e} of {scale:e}");
+        }
+    }
 }

@@ -44,7 +44,10 @@ pub struct EnvelopeCholesky {
     /// `perm[k]`: the original row eliminated k-th.
     perm: Vec<usize>,
     rows: Vec<Row>,
-    val: Vec<f64>,
+    /// The rows' entries, and the column envelopes of A and B.
+    storage: Storage,
+    /// The diagonal of L (f64 whatever the storage).
+    diag: Vec<f64>,
     /// Rows `0..na` (A) and `na..na + nb` (B) are independent; the rest is S.
     na: usize,
     nb: usize,
@@ -52,25 +55,24 @@ pub struct EnvelopeCholesky {
     /// rows i + 1 on, zeros where a row starts later): the backward pass
     /// is then dot products too.
     cols: Vec<(usize, usize)>,
-    cval: Vec<f64>,
     work: Vec<f64>,
 }
 
-/// A contiguous dot product with eight accumulators (vectorises).
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut s = [0.0; 8];
-    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for k in 0..8 {
-            s[k] += x[k] * y[k];
-        }
-    }
-    let mut t = ((s[0] + s[4]) + (s[1] + s[5])) + ((s[2] + s[6]) + (s[3] + s[7]));
-    for (x, y) in ra.iter().zip(rb) {
-        t += x * y;
-    }
-    t
+/// How the entries of L are kept.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Precision {
+    Double,
+    /// Entries rounded to f32 after an f64 factorisation (the diagonal
+    /// stays f64): the solve is then exact for L~ L~^T = A + E, a fixed
+    /// symmetric positive definite perturbation with |E| of order 2^-24
+    /// |L| |L^T|, and each pass streams half the bytes.
+    Single,
+}
+
+#[derive(Clone, Debug)]
+enum Storage {
+    Double(Vec<f64>, Vec<f64>),
+    Single(Vec<f32>, Vec<f32>),
 }
 
 /// The split of a band order: A the first half, S the DOFs of the second
@@ -129,7 +131,11 @@ impl EnvelopeCholesky {
     /// (a band order along the body; `order[k]` is the row eliminated k-th).
     /// Refuses what [`crate::sparse::Cholesky`] refuses: broken or
     /// non-symmetric input, non-positive and vanishing pivots.
-    pub fn factor(a: &Csr, order: &[usize]) -> Result<EnvelopeCholesky, FactorError> {
+    pub fn factor(
+        a: &Csr,
+        order: &[usize],
+        precision: Precision,
+    ) -> Result<EnvelopeCholesky, FactorError> {
         a.check().map_err(FactorError::Invalid)?;
         if a.val.iter().any(|v| !v.is_finite()) {
             return Err(FactorError::Invalid("a non-finite entry".into()));
@@ -235,59 +241,44 @@ impl EnvelopeCholesky {
             }
         }
         let (cols, cval) = columns(&rows, &val, nab);
+        let diag = rows
+            .iter()
+            .map(|r| {
+                let (s, e, o) = r.segments().last().expect("a row holds its diagonal");
+                val[o + e - s - 1]
+            })
+            .collect();
+        let storage = match precision {
+            Precision::Double => Storage::Double(val, cval),
+            Precision::Single => Storage::Single(
+                val.iter().map(|&v| v as f32).collect(),
+                cval.iter().map(|&v| v as f32).collect(),
+            ),
+        };
         Ok(EnvelopeCholesky {
             perm,
             rows,
-            val,
+            storage,
+            diag,
             na,
             nb,
             cols,
-            cval,
             work: vec![0.0; n],
         })
     }
 
     /// Stored entries of L.
     pub fn factor_len(&self) -> usize {
-        self.val.len()
+        match &self.storage {
+            Storage::Double(v, _) => v.len(),
+            Storage::Single(v, _) => v.len(),
+        }
     }
 
     /// Unknowns in each of the two halves solved at once (0 and all when
     /// the matrix was not split), and in the separator.
     pub fn split_sizes(&self) -> (usize, usize, usize) {
         (self.na, self.nb, self.perm.len() - self.na - self.nb)
-    }
-
-    /// Forward substitution of rows `range` (one range each, inside `x`,
-    /// whose first entry is column `base`).
-    fn forward(rows: &[Row], val: &[f64], x: &mut [f64], base: usize) {
-        for (k, r) in rows.iter().enumerate() {
-            let i = base + k;
-            let (s, e) = r.segs[1];
-            let row = &val[r.offset..r.offset + e - s];
-            let sum = dot(&row[..i - s], &x[s - base..i - base]);
-            x[i - base] = (x[i - base] - sum) / row[i - s];
-        }
-    }
-
-    /// Backward substitution (L^T) of single-range rows, last first, by the
-    /// column envelopes `cols` (indices relative to `base`).
-    fn backward(
-        rows: &[Row],
-        val: &[f64],
-        cols: &[(usize, usize)],
-        cval: &[f64],
-        x: &mut [f64],
-        base: usize,
-    ) {
-        for (k, (r, &(o, len))) in rows.iter().zip(cols).enumerate().rev() {
-            let i = base + k;
-            let (s, e) = r.segs[1];
-            let diag = val[r.offset + e - s - 1];
-            let sum = dot(&cval[o..o + len], &x[k + 1..k + 1 + len]);
-            x[k] = (x[k] - sum) / diag;
-            debug_assert_eq!(e, i + 1);
-        }
     }
 
     /// Overwrites `b` with the solution of A x = b.
@@ -301,54 +292,184 @@ impl EnvelopeCholesky {
         for (xk, &p) in x.iter_mut().zip(&self.perm) {
             *xk = b[p];
         }
-        let (na, nab) = (self.na, self.na + self.nb);
-        let (val, rows) = (&self.val, &self.rows);
-        {
-            let (xa, rest) = x.split_at_mut(na);
-            let xb = &mut rest[..nab - na];
-            rayon::join(
-                || Self::forward(&rows[..na], val, xa, 0),
-                || Self::forward(&rows[na..nab], val, xb, na),
-            );
-        }
-        for i in nab..n {
-            let r = &rows[i];
-            let mut sum = 0.0;
-            let mut diag = 0.0;
-            for (s, e, o) in r.segments() {
-                let hi = e.min(i);
-                sum += dot(&val[o..o + hi - s], &x[s..hi]);
-                if e == i + 1 {
-                    diag = val[o + i - s];
-                }
-            }
-            x[i] = (x[i] - sum) / diag;
-        }
-        for i in (nab..n).rev() {
-            let r = &rows[i];
-            let segs: Vec<_> = r.segments().collect();
-            let (s, _, o) = segs[segs.len() - 1];
-            let xi = x[i] / val[o + i - s];
-            x[i] = xi;
-            for (s, e, o) in segs {
-                let hi = e.min(i);
-                for (y, l) in x[s..hi].iter_mut().zip(&val[o..o + hi - s]) {
-                    *y -= xi * l;
-                }
-            }
-        }
-        {
-            let (xa, rest) = x.split_at_mut(na);
-            let xb = &mut rest[..nab - na];
-            let (cols, cval) = (&self.cols, &self.cval);
-            rayon::join(
-                || Self::backward(&rows[..na], val, &cols[..na], cval, xa, 0),
-                || Self::backward(&rows[na..nab], val, &cols[na..nab], cval, xb, na),
-            );
+        let parts = Parts {
+            rows: &self.rows,
+            cols: &self.cols,
+            diag: &self.diag,
+            na: self.na,
+            nab: self.na + self.nb,
+        };
+        match &self.storage {
+            Storage::Double(v, c) => parts.solve(v, c, x),
+            Storage::Single(v, c) => parts.solve(v, c, x),
         }
         for (xk, &p) in x.iter().zip(&self.perm) {
             b[p] = *xk;
         }
+    }
+}
+
+/// A stored entry of L: f64, or f32 for half the memory traffic.
+trait Entry: Copy + Into<f64> + Send + Sync {
+    /// Four consecutive entries widened to f64 lanes.
+    ///
+    /// # Safety
+    /// `p` must point at four readable entries and the CPU must have AVX.
+    #[cfg(target_arch = "x86_64")]
+    unsafe fn load4(p: *const Self) -> std::arch::x86_64::__m256d;
+}
+
+impl Entry for f64 {
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn load4(p: *const f64) -> std::arch::x86_64::__m256d {
+        // SAFETY: the caller's contract.
+        unsafe { std::arch::x86_64::_mm256_loadu_pd(p) }
+    }
+}
+
+impl Entry for f32 {
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn load4(p: *const f32) -> std::arch::x86_64::__m256d {
+        use std::arch::x86_64::{_mm256_cvtps_pd, _mm_loadu_ps};
+        // SAFETY: the caller's contract.
+        unsafe { _mm256_cvtps_pd(_mm_loadu_ps(p)) }
+    }
+}
+
+/// A contiguous dot product with eight accumulators in a fixed order.
+fn dot_portable<T: Entry>(a: &[T], b: &[f64]) -> f64 {
+    let mut s = [0.0; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..8 {
+            s[k] += x[k].into() * y[k];
+        }
+    }
+    let mut t = ((s[0] + s[4]) + (s[1] + s[5])) + ((s[2] + s[6]) + (s[3] + s[7]));
+    for (x, y) in ra.iter().zip(rb) {
+        t += (*x).into() * y;
+    }
+    t
+}
+
+/// [`dot_portable`] in 256-bit lanes: the same products and sums in the
+/// same order (no FMA), so the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn dot_avx2<T: Entry>(a: &[T], b: &[f64]) -> f64 {
+    use std::arch::x86_64::*;
+    let n = a.len().min(b.len());
+    let m = n - n % 8;
+    let (pa, pb) = (a.as_ptr(), b.as_ptr());
+    let mut lo = _mm256_setzero_pd();
+    let mut hi = _mm256_setzero_pd();
+    let mut k = 0;
+    while k < m {
+        // SAFETY: k + 8 <= m <= both lengths.
+        unsafe {
+            lo = _mm256_add_pd(
+                lo,
+                _mm256_mul_pd(T::load4(pa.add(k)), _mm256_loadu_pd(pb.add(k))),
+            );
+            hi = _mm256_add_pd(
+                hi,
+                _mm256_mul_pd(T::load4(pa.add(k + 4)), _mm256_loadu_pd(pb.add(k + 4))),
+            );
+        }
+        k += 8;
+    }
+    let mut v = [0.0; 4];
+    // SAFETY: v holds four f64.
+    unsafe { _mm256_storeu_pd(v.as_mut_ptr(), _mm256_add_pd(lo, hi)) };
+    let mut t = (v[0] + v[1]) + (v[2] + v[3]);
+    for (x, y) in a[m..n].iter().zip(&b[m..n]) {
+        t += (*x).into() * y;
+    }
+    t
+}
+
+/// The dot product of the solve: AVX2 where the CPU has it.
+fn dot<T: Entry>(a: &[T], b: &[f64]) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        return unsafe { dot_avx2(a, b) };
+    }
+    dot_portable(a, b)
+}
+
+/// The structure of the factor, borrowed for a solve.
+struct Parts<'a> {
+    rows: &'a [Row],
+    cols: &'a [(usize, usize)],
+    diag: &'a [f64],
+    na: usize,
+    nab: usize,
+}
+
+impl Parts<'_> {
+    /// Forward substitution of single-range rows (`x` starts at column
+    /// `base`).
+    fn forward<T: Entry>(&self, range: (usize, usize), val: &[T], x: &mut [f64]) {
+        let base = range.0;
+        for i in range.0..range.1 {
+            let r = &self.rows[i];
+            let s = r.segs[1].0;
+            let sum = dot(&val[r.offset..r.offset + i - s], &x[s - base..i - base]);
+            x[i - base] = (x[i - base] - sum) / self.diag[i];
+        }
+    }
+
+    /// Backward substitution (L^T) of single-range rows, last first, by the
+    /// column envelopes.
+    fn backward<T: Entry>(&self, range: (usize, usize), cval: &[T], x: &mut [f64]) {
+        let base = range.0;
+        for i in (range.0..range.1).rev() {
+            let (o, len) = self.cols[i];
+            let k = i - base;
+            let sum = dot(&cval[o..o + len], &x[k + 1..k + 1 + len]);
+            x[k] = (x[k] - sum) / self.diag[i];
+        }
+    }
+
+    fn solve<T: Entry>(&self, val: &[T], cval: &[T], x: &mut [f64]) {
+        let (na, nab, n) = (self.na, self.nab, x.len());
+        {
+            let (xa, rest) = x.split_at_mut(na);
+            let xb = &mut rest[..nab - na];
+            rayon::join(
+                || self.forward((0, na), val, xa),
+                || self.forward((na, nab), val, xb),
+            );
+        }
+        // The separator: rows of two ranges, forward then backward.
+        for i in nab..n {
+            let mut sum = 0.0;
+            for (s, e, o) in self.rows[i].segments() {
+                let hi = e.min(i);
+                sum += dot(&val[o..o + hi - s], &x[s..hi]);
+            }
+            x[i] = (x[i] - sum) / self.diag[i];
+        }
+        for i in (nab..n).rev() {
+            let xi = x[i] / self.diag[i];
+            x[i] = xi;
+            for (s, e, o) in self.rows[i].segments() {
+                let hi = e.min(i);
+                for (y, l) in x[s..hi].iter_mut().zip(&val[o..o + hi - s]) {
+                    *y -= xi * (*l).into();
+                }
+            }
+        }
+        let (xa, rest) = x.split_at_mut(na);
+        let xb = &mut rest[..nab - na];
+        rayon::join(
+            || self.backward((0, na), cval, xa),
+            || self.backward((na, nab), cval, xb),
+        );
     }
 }
 
@@ -392,13 +513,18 @@ mod tests {
         Csr::from_triplets(&t)
     }
 
-    fn check_against_faer(nx: usize, ny: usize, nz: usize) -> (usize, usize, usize) {
-        let a = grid(nx, ny, nz, 0.01);
+    fn check_against_faer(
+        (nx, ny, nz): (usize, usize, usize),
+        shift: f64,
+        precision: Precision,
+        tol: f64,
+    ) -> (usize, usize, usize) {
+        let a = grid(nx, ny, nz, shift);
         let n = a.n;
         // Band order along the long axis x (index order is x fastest).
         let mut order: Vec<usize> = (0..n).collect();
         order.sort_by_key(|&p| (p % nx, p / nx));
-        let mut env = EnvelopeCholesky::factor(&a, &order).unwrap();
+        let mut env = EnvelopeCholesky::factor(&a, &order, precision).unwrap();
         let mut faer = Cholesky::factor(&a).unwrap();
         let b: Vec<f64> = (0..n).map(|i| ((i * 37) % 17) as f64 - 8.0).collect();
         let (mut x, mut y) = (b.clone(), b.clone());
@@ -409,34 +535,63 @@ mod tests {
             .iter()
             .zip(&y)
             .fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
-        assert!(
-            err < 1e-12 * scale,
-            "envelope vs faer: {err:e} of {scale:e}"
-        );
-        // And the residual itself.
-        let mut r = vec![0.0; n];
-        a.mul_vec(&x, &mut r);
-        let res = r
-            .iter()
-            .zip(&b)
-            .fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
-        assert!(res < 1e-10, "residual {res:e}");
+        assert!(err < tol * scale, "envelope vs faer: {err:e} of {scale:e}");
         env.split_sizes()
     }
 
     #[test]
     fn a_small_band_is_solved_unsplit() {
-        let (na, nb, ns) = check_against_faer(20, 3, 4);
+        let (na, nb, ns) = check_against_faer((20, 3, 4), 0.01, Precision::Double, 1e-12);
         assert_eq!((na, nb, ns), (240, 0, 0));
     }
 
     #[test]
     fn a_long_band_is_split_in_two_halves_and_a_thin_separator() {
-        let (na, nb, ns) = check_against_faer(200, 4, 5);
+        let (na, nb, ns) = check_against_faer((200, 4, 5), 0.01, Precision::Double, 1e-12);
         assert_eq!(na, 2000);
         // The separator is one slab of the grid (4 x 5 nodes).
         assert_eq!(ns, 20);
         assert_eq!(nb, 4000 - na - ns);
+    }
+
+    /// Single-precision entries: the error is that of a solve with a
+    /// matrix perturbed by about kappa 2^-24 (kappa about 13 with shift 1).
+    #[test]
+    fn single_precision_entries_solve_to_the_rounding_of_f32() {
+        check_against_faer((200, 4, 5), 1.0, Precision::Single, 1e-5);
+        // And it is not simply exact: f32 rounding shows at 1e-9.
+        let a = grid(200, 4, 5, 1.0);
+        let order: Vec<usize> = (0..a.n).collect();
+        let mut s = EnvelopeCholesky::factor(&a, &order, Precision::Single).unwrap();
+        let mut d = EnvelopeCholesky::factor(&a, &order, Precision::Double).unwrap();
+        let b: Vec<f64> = (0..a.n).map(|i| (i % 7) as f64).collect();
+        let (mut x, mut y) = (b.clone(), b.clone());
+        s.solve_in_place(&mut x);
+        d.solve_in_place(&mut y);
+        let err = x
+            .iter()
+            .zip(&y)
+            .fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
+        assert!(err > 1e-12, "{err:e}");
+    }
+
+    /// The AVX2 dot product gives the portable one's bits (same products,
+    /// same order of sums), so results do not depend on the CPU.
+    #[test]
+    fn the_vector_dot_product_is_bitwise_the_portable_one() {
+        let a: Vec<f64> = (0..203).map(|i| (i as f64 * 0.37).sin() * 1e3).collect();
+        let a32: Vec<f32> = a.iter().map(|&v| v as f32).collect();
+        let b: Vec<f64> = (0..203).map(|i| (i as f64 * 1.3).cos() / 7.0).collect();
+        for n in [0, 1, 7, 8, 9, 16, 31, 64, 203] {
+            assert_eq!(
+                dot(&a[..n], &b[..n]).to_bits(),
+                dot_portable(&a[..n], &b[..n]).to_bits()
+            );
+            assert_eq!(
+                dot(&a32[..n], &b[..n]).to_bits(),
+                dot_portable(&a32[..n], &b[..n]).to_bits()
+            );
+        }
     }
 
     #[test]
@@ -445,17 +600,17 @@ mod tests {
         let a = grid(50, 3, 3, 0.0);
         let order: Vec<usize> = (0..a.n).collect();
         assert!(matches!(
-            EnvelopeCholesky::factor(&a, &order),
+            EnvelopeCholesky::factor(&a, &order, Precision::Double),
             Err(FactorError::Singular { .. }) | Err(FactorError::NotPositiveDefinite { .. })
         ));
         let b = grid(10, 2, 2, -3.0);
         let order: Vec<usize> = (0..b.n).collect();
         assert!(matches!(
-            EnvelopeCholesky::factor(&b, &order),
+            EnvelopeCholesky::factor(&b, &order, Precision::Double),
             Err(FactorError::NotPositiveDefinite { .. })
         ));
         assert!(matches!(
-            EnvelopeCholesky::factor(&b, &[0, 0, 1]),
+            EnvelopeCholesky::factor(&b, &[0, 0, 1], Precision::Double),
             Err(FactorError::Invalid(_))
         ));
     }

@@ -7,7 +7,7 @@
 //! one back-substitution. The paper's solver, BiCGSTAB, stays available as a
 //! cross-check (`LinearSolver::Bicgstab`).
 
-use crate::envelope::EnvelopeCholesky;
+use crate::envelope::{EnvelopeCholesky, Precision};
 use crate::sparse::{bicgstab, Cholesky, Csr, FactorError};
 use serde::{Deserialize, Serialize};
 
@@ -288,7 +288,7 @@ impl Newmark {
                     // The envelope's rows are contiguous and its two halves
                     // are solved at once: it wins unless it fills far more.
                     Some(o) => {
-                        let band = EnvelopeCholesky::factor(&self.keff, o)?;
+                        let band = EnvelopeCholesky::factor(&self.keff, o, Precision::Single)?;
                         Some(if band.factor_len() < 3 * amd.factor_len() / 2 {
                             Factor::Envelope(band)
                         } else {
