@@ -199,10 +199,24 @@ impl Csr {
         use rayon::prelude::*;
         assert!(x.len() == self.n && y.len() == self.n, "mul_vec: length");
         const BLOCK: usize = 1024;
+        // Four partial sums a row: the additions overlap instead of
+        // waiting on one another.
         let rows = |i0: usize, ys: &mut [f64]| {
             for (k, yi) in ys.iter_mut().enumerate() {
                 let (c, v) = self.row(i0 + k);
-                *yi = c.iter().zip(v).map(|(&j, &a)| a * x[j]).sum();
+                let mut s = [0.0; 4];
+                let (cc, vc) = (c.chunks_exact(4), v.chunks_exact(4));
+                let (cr, vr) = (cc.remainder(), vc.remainder());
+                for (j4, a4) in cc.zip(vc) {
+                    for q in 0..4 {
+                        s[q] += a4[q] * x[j4[q]];
+                    }
+                }
+                let mut t = (s[0] + s[1]) + (s[2] + s[3]);
+                for (&j, &a) in cr.iter().zip(vr) {
+                    t += a * x[j];
+                }
+                *yi = t;
             }
         };
         if self.nnz() < 64 * BLOCK {
