@@ -95,29 +95,8 @@ fn attribute(tag: &str, key: &str) -> String {
     tag[start..start + tag[start..].find('"').unwrap()].to_owned()
 }
 
-/// The first 8 bytes of a base64 block (the UInt64 byte count of VTK's
-/// binary inline arrays).
-fn base64_u64(s: &str) -> u64 {
-    const ABC: &[u8] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-    let bits: Vec<u8> = s
-        .bytes()
-        .take(12)
-        .map(|c| {
-            ABC.iter()
-                .position(|&a| a == c)
-                .expect("a base64 character") as u8
-        })
-        .collect();
-    let mut bytes = Vec::new();
-    for q in bits.chunks(4) {
-        let n = q.iter().fold(0u32, |acc, &b| (acc << 6) | b as u32);
-        bytes.extend_from_slice(&n.to_be_bytes()[1..]);
-    }
-    u64::from_le_bytes(bytes[..8].try_into().unwrap())
-}
-
 /// Every file a .pvd lists exists and is VTK XML with `points` points (when
-/// given) whose first binary array's byte count matches its point count.
+/// given) whose first point array (Float64) has one value per point.
 fn check_pvd(run: &Path, name: &str, frames: usize, points: Option<usize>) {
     let pvd = run.join(name);
     let text = std::fs::read_to_string(&pvd).unwrap_or_else(|e| panic!("{}: {e}", pvd.display()));
@@ -125,20 +104,25 @@ fn check_pvd(run: &Path, name: &str, frames: usize, points: Option<usize>) {
     assert_eq!(sets.len(), frames, "{name}: one DataSet per frame");
     for set in sets {
         let file = run.join(attribute(&set, "file"));
-        let vtu =
-            std::fs::read_to_string(&file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
-        let piece = &vtk_tags(&vtu, &file, "Piece")[0];
-        let n: usize = attribute(piece, "NumberOfPoints").parse().unwrap();
+        let bytes = std::fs::read(&file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+        let vtu = mps_fem::vtk::read_vtu_arrays(&bytes)
+            .unwrap_or_else(|e| panic!("{}: {e}", file.display()));
         if let Some(p) = points {
-            assert_eq!(n, p, "{}: points", file.display());
+            assert_eq!(vtu.points, p, "{}: points", file.display());
         }
-        // The first array is a Float64 scalar per point.
-        let body = &vtu[vtu.find("<DataArray").unwrap()..];
-        let data = body[body.find('>').unwrap() + 1..].trim_start();
+        // The first point array is a Float64 scalar per point.
+        let first = &vtu.arrays[0];
+        assert_eq!(first.section, "PointData", "{}", file.display());
+        assert!(
+            matches!(first.values, mps_fem::vtk::Values::F64(_)) && first.components == 1,
+            "{}: first array {}",
+            file.display(),
+            first.name
+        );
         assert_eq!(
-            base64_u64(data),
-            8 * n as u64,
-            "{}: first array's byte count",
+            first.values.len(),
+            vtu.points,
+            "{}: first array's length",
             file.display()
         );
     }

@@ -7,7 +7,7 @@ mod common;
 use common::*;
 use mps_fem::frame;
 use mps_fem::run::Outcome;
-use mps_fem::vtk::{self, ExportOptions};
+use mps_fem::vtk::{self, Encoding, ExportOptions};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -45,17 +45,15 @@ fn copy_run() -> (tempfile::TempDir, PathBuf) {
     (dir, run)
 }
 
-/// The ASCII values of the point array `name` of a `.vtu` (None if absent).
-fn array(vtu: &str, name: &str) -> Option<Vec<f64>> {
-    let at = vtu.find(&format!("Name=\"{name}\""))?;
-    let start = at + vtu[at..].find('>')? + 1;
-    let end = start + vtu[start..].find("</DataArray>")?;
-    Some(
-        vtu[start..end]
-            .split_whitespace()
-            .map(|x| x.parse().unwrap())
-            .collect(),
-    )
+/// A `.vtu` read back with the library's reader (any encoding).
+fn read_vtu(path: &Path) -> vtk::Vtu {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    vtk::read_vtu_arrays(&bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// The values of the point array `name` (None if absent).
+fn array(v: &vtk::Vtu, name: &str) -> Option<Vec<f64>> {
+    v.point_f64(name)
 }
 
 /// The (time, file) entries of a `.pvd`.
@@ -73,9 +71,9 @@ fn entries(pvd: &Path) -> Vec<(f64, String)> {
         .collect()
 }
 
-fn ascii() -> ExportOptions {
+fn encoded(encoding: Encoding) -> ExportOptions {
     ExportOptions {
-        ascii: true,
+        encoding,
         ..Default::default()
     }
 }
@@ -92,7 +90,7 @@ fn a_run_cut_off_mid_write_gives_every_whole_frame_and_names_the_partial_one() {
     std::fs::write(&last, &bytes[..bytes.len() / 2]).unwrap();
     let tmp = run.join("frames/.frame_000006.bin.tmp");
     std::fs::write(&tmp, &bytes[..100]).unwrap();
-    let rep = vtk::export(&run, &ascii()).unwrap();
+    let rep = vtk::export(&run, &ExportOptions::default()).unwrap();
     let named = |p: &Path, what: &str| {
         rep.skipped
             .iter()
@@ -114,7 +112,7 @@ fn a_run_cut_off_mid_write_gives_every_whole_frame_and_names_the_partial_one() {
         let f = frame::read(&run.join("frames").join(frame::file_name(k))).unwrap();
         // Times as the .pvd prints them (%.9e).
         assert!((fluid[k as usize].0 - f.time).abs() <= 1e-9 * f.time.max(1e-9));
-        let vtu = std::fs::read_to_string(run.join(&fluid[k as usize].1)).unwrap();
+        let vtu = read_vtu(&run.join(&fluid[k as usize].1));
         let ids = array(&vtu, "id").unwrap();
         let p = array(&vtu, "pressure").unwrap();
         assert_eq!(
@@ -124,10 +122,14 @@ fn a_run_cut_off_mid_write_gives_every_whole_frame_and_names_the_partial_one() {
         );
         for (j, &id) in ids.iter().enumerate() {
             assert!(!owned.contains(&(id as u32)));
-            // Rust's shortest round-trip printing: the same f64 back.
-            assert_eq!(p[j], f.pressure[id as usize], "frame {k} particle {id}");
+            // Raw bytes: the same f64 back, bit for bit.
+            assert_eq!(
+                p[j].to_bits(),
+                f.pressure[id as usize].to_bits(),
+                "frame {k} particle {id}"
+            );
         }
-        let vtu = std::fs::read_to_string(run.join(&boundary[k as usize].1)).unwrap();
+        let vtu = read_vtu(&run.join(&boundary[k as usize].1));
         let ids = array(&vtu, "id").unwrap();
         let p = array(&vtu, "pressure").unwrap();
         let group = array(&vtu, "group").unwrap();
@@ -145,8 +147,8 @@ fn a_run_cut_off_mid_write_gives_every_whole_frame_and_names_the_partial_one() {
     let s =
         frame::read_structures(&run.join("frames").join(frame::structure_file_name(5))).unwrap();
     let b = &s.bodies[0];
-    let vtu = std::fs::read_to_string(run.join(&structure[5].1)).unwrap();
-    assert!(vtu.contains("NumberOfPoints=\"21\" NumberOfCells=\"20\""));
+    let vtu = read_vtu(&run.join(&structure[5].1));
+    assert_eq!((vtu.points, vtu.cells), (21, 20));
     assert_eq!(array(&vtu, "area").unwrap(), b.area);
     assert!(b.area.iter().all(|&a| a == 0.05), "the case's area");
     let m = array(&vtu, "bending_moment").unwrap();
@@ -168,7 +170,7 @@ fn from_to_every_and_fields_select_what_they_say() {
         to: Some(0.09),
         every: 2,
         fields: Some(vtk::parse_fields("pressure,displacement").unwrap()),
-        ..ascii()
+        ..Default::default()
     };
     let rep = vtk::export(&run, &opts).unwrap();
     assert!(rep.skipped.is_empty(), "{:?}", rep.skipped);
@@ -188,13 +190,8 @@ fn from_to_every_and_fields_select_what_they_say() {
             (e[0].0 - 0.04).abs() < 1e-3 && (e[1].0 - 0.08).abs() < 1e-3,
             "{e:?}"
         );
-        let vtu = std::fs::read_to_string(run.join(&e[0].1)).unwrap();
-        let names: Vec<&str> = vtu
-            .split("Name=\"")
-            .skip(1)
-            .map(|s| &s[..s.find('"').unwrap()])
-            .filter(|n| !["Points", "connectivity", "offsets", "types"].contains(n))
-            .collect();
+        let vtu = read_vtu(&run.join(&e[0].1));
+        let names = vtu.point_names();
         let want: &[&str] = if series == "structure" {
             &["displacement"]
         } else {
@@ -220,11 +217,7 @@ fn fluid_and_boundary_split_the_particles_and_a_run_without_bodies_has_fluid_onl
     assert_eq!(rep.pvds.len(), 3);
     assert!(rep.pvds.iter().all(|(_, n)| *n == 6), "{:?}", rep.pvds);
     let f = frame::read(&run.join("frames").join(frame::file_name(3))).unwrap();
-    let count = |name: &str| -> usize {
-        let t = std::fs::read_to_string(run.join("vtk").join(name)).unwrap();
-        let s = t.find("NumberOfPoints=\"").unwrap() + 16;
-        t[s..s + t[s..].find('"').unwrap()].parse().unwrap()
-    };
+    let count = |name: &str| -> usize { read_vtu(&run.join("vtk").join(name)).points };
     assert_eq!(
         count("fluid_000003.vtu") + count("boundary_000003.vtu"),
         f.id.len()
@@ -266,11 +259,71 @@ fn a_structure_frame_without_the_beam_fields_still_converts() {
     std::fs::write(&path, v.to_string()).unwrap();
     let s = frame::read_structures(&path).unwrap();
     assert!(s.bodies[0].area.is_empty() && s.bodies[0].bending_moment.is_empty());
-    let rep = vtk::export(&run, &ascii()).unwrap();
+    let rep = vtk::export(&run, &encoded(Encoding::Base64)).unwrap();
     assert!(rep.skipped.is_empty(), "{:?}", rep.skipped);
-    let vtu = std::fs::read_to_string(run.join("vtk/structure_000003.vtu")).unwrap();
+    let vtu = read_vtu(&run.join("vtk/structure_000003.vtu"));
     assert!(array(&vtu, "area").unwrap().iter().all(|&a| a == 0.0));
     let d = array(&vtu, "displacement").unwrap();
     let want: Vec<f64> = s.bodies[0].displacement.iter().flatten().copied().collect();
     assert_eq!(d, want);
+}
+
+/// The default encoding is raw appended data (`format="appended"` with
+/// offsets into one `<AppendedData encoding="raw">`); base64 and ASCII
+/// hold the same arrays (ASCII: Rust's shortest round-trip printing, the
+/// same f64s back); raw values are the frame's bit for bit; raw is about
+/// 3/4 the size of base64; a raw file cut short is refused by the reader
+/// naming the array it cuts.
+#[test]
+fn raw_base64_and_ascii_hold_the_same_arrays() {
+    let (_dir, run) = copy_run();
+    let names = [
+        "fluid_000003.vtu",
+        "boundary_000003.vtu",
+        "structure_000003.vtu",
+    ];
+    let mut got = Vec::new();
+    for enc in [Encoding::Raw, Encoding::Base64, Encoding::Ascii] {
+        let rep = vtk::export(&run, &encoded(enc)).unwrap();
+        assert!(rep.skipped.is_empty(), "{:?}", rep.skipped);
+        got.push(names.map(|n| std::fs::read(run.join("vtk").join(n)).unwrap()));
+    }
+    let raw = &got[0][0];
+    let head = String::from_utf8_lossy(&raw[..2000]);
+    assert!(
+        head.contains("<AppendedData encoding=\"raw\">")
+            && head.contains("format=\"appended\" offset=\"0\"/>")
+            && !head.contains("format=\"binary\""),
+        "{head}"
+    );
+    for k in 0..3 {
+        let a: Vec<vtk::Vtu> = got
+            .iter()
+            .map(|g| vtk::read_vtu_arrays(&g[k]).unwrap())
+            .collect();
+        assert!(a[0].arrays.len() >= 8, "{}", names[k]);
+        assert_eq!(a[0], a[1], "{}: raw vs base64", names[k]);
+        assert_eq!(a[0], a[2], "{}: raw vs ascii", names[k]);
+    }
+    // 8 bytes of Float64 become 10.7 characters of base64.
+    assert!(
+        (raw.len() as f64) < 0.8 * got[1][0].len() as f64,
+        "{} vs {}",
+        raw.len(),
+        got[1][0].len()
+    );
+    let f = frame::read(&run.join("frames").join(frame::file_name(3))).unwrap();
+    let v = vtk::read_vtu_arrays(raw).unwrap();
+    let ids = v.point_f64("id").unwrap();
+    let pts = v.get("Points", "Points").unwrap().values.to_f64();
+    let vel = v.point_f64("velocity").unwrap();
+    assert_eq!(pts.len(), 3 * ids.len());
+    for (j, &id) in ids.iter().enumerate() {
+        for a in 0..3 {
+            assert_eq!(pts[3 * j + a].to_bits(), f.pos[id as usize][a].to_bits());
+            assert_eq!(vel[3 * j + a].to_bits(), f.vel[id as usize][a].to_bits());
+        }
+    }
+    let err = vtk::read_vtu_arrays(&raw[..raw.len() - 100]).unwrap_err();
+    assert!(err.contains("types") && err.contains("truncated"), "{err}");
 }

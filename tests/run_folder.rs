@@ -55,11 +55,14 @@ fn a_short_run_writes_the_contracted_files_and_post_exports_them() {
     let pvd = std::fs::read_to_string(dir.path().join("fluid.pvd")).unwrap();
     assert_eq!(pvd.matches("<DataSet").count(), 2);
     assert!(pvd.contains("vtk/fluid_000000.vtu") && pvd.contains("timestep=\"5.0"));
-    let vtu = std::fs::read_to_string(dir.path().join("vtk/fluid_000001.vtu")).unwrap();
-    for name in ["pressure", "velocity", "kind", "free_surface"] {
-        assert!(vtu.contains(&format!("Name=\"{name}\"")), "{name} missing");
-    }
-    assert!(vtu.contains(&format!("NumberOfPoints=\"{}\"", fr[1].id.len())));
+    let bytes = std::fs::read(dir.path().join("vtk/fluid_000001.vtu")).unwrap();
+    let vtu = vtk::read_vtu_arrays(&bytes).unwrap();
+    assert_eq!(
+        vtu.point_names(),
+        ["pressure", "velocity", "kind", "free_surface", "id"]
+    );
+    assert_eq!(vtu.points, fr[1].id.len());
+    assert_eq!(vtu.point_f64("pressure").unwrap(), fr[1].pressure);
 }
 
 const FLYING: &str = r#"

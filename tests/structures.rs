@@ -470,7 +470,7 @@ fn a_plucked_cantilever_through_the_run_folder_and_post() {
     assert!((f - f1).abs() / f1 < 0.01);
     let opts = mps_fem::vtk::ExportOptions {
         every: 10,
-        ascii: true,
+        encoding: mps_fem::vtk::Encoding::Ascii,
         ..Default::default()
     };
     let rep = mps_fem::vtk::export(dir.path(), &opts).unwrap();
@@ -496,7 +496,7 @@ fn post_writes_hexahedra_with_von_mises_stress() {
         Outcome::Finished
     );
     let ascii = mps_fem::vtk::ExportOptions {
-        ascii: true,
+        encoding: mps_fem::vtk::Encoding::Ascii,
         ..Default::default()
     };
     mps_fem::vtk::export(dir.path(), &ascii).unwrap();

@@ -8,7 +8,8 @@ Makes three short runs with mps-fem: the elastic plate under water (2D beam,
 cases/hydrostatic-plate.toml at dp 0.025 to 0.06 s), its 3D analogue (a solid
 of hexahedra, cases/hydrostatic-plate-3d.toml to 0.01 s) and the floating box
 (a rigid body, cases/floating-rest.toml to 0.02 s); converts each with
-`post vtk` (binary) and the 2D one again with `--ascii`, and reads every .pvd
+`post vtk` (default: raw appended binary) and the 2D one again with
+`--encoding base64` and with `--ascii`, and reads every .pvd
 and every file it names with vtkXMLUnstructuredGridReader, checking against
 the frames, read here from the binary format documented at the top of
 mps-fem/src/frame.rs, frames/structure_NNNNNN.json and
@@ -18,7 +19,7 @@ frames/boundary_map.json:
     the frame's particles; structure = the bodies' nodes, cells: a line per
     beam element, a hexahedron per solid element, a vertex per rigid body);
     the point-array names; points, pressure, velocity, kind, id equal to the
-    frame's (binary: bit for bit; ASCII: to 1e-15 relative, Rust's shortest
+    frame's (raw and base64: bit for bit; ASCII: to 1e-15 relative, Rust's shortest
     round-trip printing parsed back); body, group, element equal to the map;
     normal = A(euler angles) R(beam node rotation) n_body, unit length;
     displacement, von_mises, area, second_moment, mass_per_length,
@@ -275,14 +276,24 @@ def main():
                            check=True)
             subprocess.run([a.post, "vtk", run, "--quiet"], check=True)
             check_run(run, label, exact=True)
-        # ASCII: the same values through text.
+        # The default is raw appended data, read natively by VTK.
+        with open(os.path.join(work, "plate-2d", "vtk", "fluid_000000.vtu"), "rb") as f:
+            head = f.read(4000)
+        check(b'<AppendedData encoding="raw">' in head and b'format="appended"' in head,
+              "plate-2d: the default .vtu holds raw appended data")
+        # base64 (bit for bit) and ASCII: the same values inline.
         src = os.path.join(work, "plate-2d")
-        run = os.path.join(work, "plate-2d-ascii")
-        shutil.rmtree(run, ignore_errors=True)
-        os.makedirs(run)
-        shutil.copytree(os.path.join(src, "frames"), os.path.join(run, "frames"))
-        subprocess.run([a.post, "vtk", run, "--ascii", "--quiet"], check=True)
-        check_run(run, "plate-2d --ascii", exact=False)
+        for label, args, exact in [("base64", ["--encoding", "base64"], True), ("ascii", ["--ascii"], False)]:
+            run = os.path.join(work, f"plate-2d-{label}")
+            shutil.rmtree(run, ignore_errors=True)
+            os.makedirs(run)
+            shutil.copytree(os.path.join(src, "frames"), os.path.join(run, "frames"))
+            subprocess.run([a.post, "vtk", run, "--quiet"] + args, check=True)
+            with open(os.path.join(run, "vtk", "fluid_000000.vtu"), "rb") as f:
+                head = f.read(4000)
+            want = b'format="binary"' if label == "base64" else b'format="ascii"'
+            check(want in head and b"AppendedData" not in head, f"plate-2d {label}: inline arrays")
+            check_run(run, f"plate-2d {' '.join(args)}", exact=exact)
         # --fields: only the named arrays, in every series.
         subprocess.run([a.post, "vtk", run, "--fields", "pressure,displacement", "--quiet"], check=True)
         for series, want in [("fluid", ["pressure"]), ("boundary", ["pressure"]), ("structure", ["displacement"])]:

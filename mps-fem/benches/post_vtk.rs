@@ -2,6 +2,8 @@
 //! frame format the solver writes) converted with 1 and 2 threads; prints
 //! the wall time and the MB/s of `.vtu` written. Run with
 //! `cargo bench -p mps-fem --bench post_vtk` (README, "post vtk").
+//! `POST_VTK_BENCH_RUN=DIR` keeps the run folder there (frames written
+//! once; later runs reuse them), e.g. to time or profile `post vtk DIR`.
 
 use mps_fem::frame;
 use mps_fem::particles::{Kind, Particles};
@@ -11,7 +13,8 @@ use std::time::Instant;
 fn main() {
     let (n, frames) = (100_000usize, 100u64);
     let dir = tempfile::tempdir().expect("a temporary folder");
-    let run = dir.path();
+    let kept = std::env::var_os("POST_VTK_BENCH_RUN").map(std::path::PathBuf::from);
+    let run = kept.as_deref().unwrap_or(dir.path());
     std::fs::create_dir_all(run.join("frames")).unwrap();
     let side = (n as f64).sqrt().ceil() as usize;
     let mut p = Particles::<2>::default();
@@ -30,7 +33,9 @@ fn main() {
             v[1] += 1e-4;
         }
         let path = run.join("frames").join(frame::file_name(k));
-        frame::write(&path, k, k as f64 * 0.01, &p).unwrap();
+        if !path.exists() {
+            frame::write(&path, k, k as f64 * 0.01, &p).unwrap();
+        }
     }
     println!("post vtk: {frames} frames of {n} particles (2D), binary");
     for threads in [1, 2] {

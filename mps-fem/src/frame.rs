@@ -16,7 +16,7 @@ const END: &[u8; 8] = b"ENDFRAME";
 pub const VERSION: u32 = 1;
 
 /// A frame read back (dimension-free: vectors padded to 3 components).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct Frame {
     pub dim: usize,
     pub step: u64,
@@ -100,17 +100,34 @@ pub fn write<const D: usize>(
 /// Writes `bytes` to `path` through a temporary file in the same folder,
 /// synced and renamed.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    write_atomic_with(path, |f| f.write_all(bytes))
+}
+
+/// What [`write_atomic`] does, for a file written by `write` (straight to
+/// the file: buffer large writes yourself): a temporary file `.NAME.tmp`
+/// in the same folder, synced and renamed; removed again if `write` fails.
+pub fn write_atomic_with<T>(
+    path: &Path,
+    write: impl FnOnce(&mut std::fs::File) -> std::io::Result<T>,
+) -> std::io::Result<T> {
     let name = path
         .file_name()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_default();
     let tmp = path.with_file_name(format!(".{name}.tmp"));
-    {
+    let done = (|| {
         let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
+        let out = write(&mut f)?;
         f.sync_all()?;
+        Ok(out)
+    })();
+    match done {
+        Ok(out) => std::fs::rename(&tmp, path).map(|_| out),
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(e)
+        }
     }
-    std::fs::rename(&tmp, path)
 }
 
 fn bad(path: &Path, what: &str) -> std::io::Error {
@@ -137,8 +154,18 @@ pub fn read_header(path: &Path) -> std::io::Result<(u64, f64)> {
 
 /// Reads a frame, refusing a truncated or foreign file.
 pub fn read(path: &Path) -> std::io::Result<Frame> {
-    let mut bytes = Vec::new();
-    std::fs::File::open(path)?.read_to_end(&mut bytes)?;
+    let mut f = Frame::default();
+    read_into(path, &mut Vec::new(), &mut f)?;
+    Ok(f)
+}
+
+/// [`read`] into `out`, reusing its arrays and `buf` (the file's bytes)
+/// from an earlier frame: no allocation when the sizes do not grow. On
+/// error `out` holds no frame in particular.
+pub fn read_into(path: &Path, buf: &mut Vec<u8>, out: &mut Frame) -> std::io::Result<()> {
+    buf.clear();
+    std::fs::File::open(path)?.read_to_end(buf)?;
+    let bytes = &buf[..];
     let mut at = 0usize;
     let mut take = |k: usize| -> std::io::Result<&[u8]> {
         if at + k > bytes.len() {
@@ -164,8 +191,9 @@ pub fn read(path: &Path) -> std::io::Result<Frame> {
     if dim != 2 && dim != 3 {
         return Err(bad(path, "dimension is not 2 or 3"));
     }
-    let step = u64_(take(8)?);
-    let time = f64_(take(8)?);
+    out.dim = dim;
+    out.step = u64_(take(8)?);
+    out.time = f64_(take(8)?);
     let n = u64_(take(8)?) as usize;
     // Each particle takes id, kind, flag, position, velocity and pressure.
     if n.saturating_mul(6 + 8 * (2 * dim + 1)) > bytes.len() {
@@ -174,40 +202,33 @@ pub fn read(path: &Path) -> std::io::Result<Frame> {
             "particle count larger than the file: truncated frame",
         ));
     }
-    let id = take(4 * n)?.chunks_exact(4).map(u32_).collect();
-    let kind: Vec<u8> = take(n)?.to_vec();
-    if kind.iter().any(|&k| Kind::from_u8(k).is_none()) {
+    out.id.clear();
+    out.id.extend(take(4 * n)?.chunks_exact(4).map(u32_));
+    out.kind.clear();
+    out.kind.extend_from_slice(take(n)?);
+    if out.kind.iter().any(|&k| Kind::from_u8(k).is_none()) {
         return Err(bad(path, "unknown particle kind"));
     }
-    let free_surface = take(n)?.to_vec();
-    let vecs = |b: &[u8]| -> Vec<[f64; 3]> {
-        b.chunks_exact(8 * dim)
-            .map(|c| {
-                let mut v = [0.0; 3];
-                for a in 0..dim {
-                    v[a] = f64_(&c[8 * a..8 * a + 8]);
-                }
-                v
-            })
-            .collect()
+    out.free_surface.clear();
+    out.free_surface.extend_from_slice(take(n)?);
+    let vecs = |b: &[u8], v: &mut Vec<[f64; 3]>| {
+        v.clear();
+        v.extend(b.chunks_exact(8 * dim).map(|c| {
+            let mut v = [0.0; 3];
+            for a in 0..dim {
+                v[a] = f64_(&c[8 * a..8 * a + 8]);
+            }
+            v
+        }));
     };
-    let pos = vecs(take(8 * dim * n)?);
-    let vel = vecs(take(8 * dim * n)?);
-    let pressure = take(8 * n)?.chunks_exact(8).map(f64_).collect();
+    vecs(take(8 * dim * n)?, &mut out.pos);
+    vecs(take(8 * dim * n)?, &mut out.vel);
+    out.pressure.clear();
+    out.pressure.extend(take(8 * n)?.chunks_exact(8).map(f64_));
     if take(8)? != END {
         return Err(bad(path, "frame does not end where it should"));
     }
-    Ok(Frame {
-        dim,
-        step,
-        time,
-        id,
-        kind,
-        free_surface,
-        pos,
-        vel,
-        pressure,
-    })
+    Ok(())
 }
 
 /// The whole frames of a run folder, in frame order (temporary files skipped).

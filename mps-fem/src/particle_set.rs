@@ -503,7 +503,7 @@ fn b64_value(c: u8) -> Option<u32> {
 
 /// Decodes base64, ignoring whitespace; padding may end a block in the
 /// middle (VTK may encode header and data as two blocks).
-fn decode_base64(pieces: &[&str]) -> Result<Vec<u8>, String> {
+pub(crate) fn decode_base64(pieces: &[&str]) -> Result<Vec<u8>, String> {
     let len: usize = pieces.iter().map(|p| p.len()).sum();
     let mut out = Vec::with_capacity(len / 4 * 3 + 3);
     let mut quad = [0u8; 4];

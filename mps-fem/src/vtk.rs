@@ -10,6 +10,7 @@
 use crate::frame::{self, BoundaryMap, Frame, StructureFrame};
 use nalgebra::{Rotation3, Vector3};
 use rayon::prelude::*;
+use std::borrow::Cow;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -55,112 +56,622 @@ fn base64_into(out: &mut String, bytes: &[u8]) {
     }
 }
 
-/// A data array's values.
-pub enum Values {
-    F64(Vec<f64>),
-    U8(Vec<u8>),
-    U32(Vec<u32>),
-    I64(Vec<i64>),
+/// How a `.vtu` stores its data arrays.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Encoding {
+    /// `<AppendedData encoding="raw">` after the XML: each array's
+    /// little-endian bytes after a UInt64 byte count, at its `offset`
+    /// from the `_` marker (the fastest to write and to read).
+    #[default]
+    Raw,
+    /// Inline base64 (`format="binary"`, a UInt64 byte count then the
+    /// data, one block): plain text, as mps-gen's particle sets.
+    Base64,
+    /// Inline text (`format="ascii"`; numbers in Rust's shortest
+    /// round-trip form), for debugging.
+    Ascii,
 }
 
-/// A named point array with its number of components.
-pub struct Field {
+impl Encoding {
+    /// The names [`Encoding::parse`] takes.
+    pub const NAMES: [&'static str; 3] = ["raw", "base64", "ascii"];
+
+    pub fn parse(name: &str) -> Result<Encoding, String> {
+        match name {
+            "raw" => Ok(Encoding::Raw),
+            "base64" => Ok(Encoding::Base64),
+            "ascii" => Ok(Encoding::Ascii),
+            _ => Err(format!(
+                "--encoding {name}: unknown encoding; give one of {}",
+                Encoding::NAMES.join(", ")
+            )),
+        }
+    }
+}
+
+/// The scalar types of the arrays written (VTK name, little-endian bytes).
+trait Scalar: Copy + std::fmt::Display {
+    const VTK: &'static str;
+    const SIZE: usize;
+    fn put_le(self, out: &mut [u8]);
+    fn from_le(b: &[u8]) -> Self;
+}
+
+macro_rules! scalar {
+    ($t:ty, $name:literal) => {
+        impl Scalar for $t {
+            const VTK: &'static str = $name;
+            const SIZE: usize = std::mem::size_of::<$t>();
+            fn put_le(self, out: &mut [u8]) {
+                out.copy_from_slice(&self.to_le_bytes());
+            }
+            fn from_le(b: &[u8]) -> Self {
+                <$t>::from_le_bytes(b.try_into().expect("a whole value"))
+            }
+        }
+    };
+}
+scalar!(f64, "Float64");
+scalar!(u8, "UInt8");
+scalar!(u32, "UInt32");
+scalar!(i64, "Int64");
+
+/// A data array's values, borrowed from where they live or owned.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Values<'a> {
+    F64(Cow<'a, [f64]>),
+    U8(Cow<'a, [u8]>),
+    U32(Cow<'a, [u32]>),
+    I64(Cow<'a, [i64]>),
+    /// `start, start + 1, ..., start + n - 1` (Int64), never stored: the
+    /// connectivity and offsets of vertex cells.
+    Count {
+        start: i64,
+        n: usize,
+    },
+}
+
+impl Values<'_> {
+    fn vtk_type(&self) -> &'static str {
+        match self {
+            Values::F64(_) => f64::VTK,
+            Values::U8(_) => u8::VTK,
+            Values::U32(_) => u32::VTK,
+            Values::I64(_) | Values::Count { .. } => i64::VTK,
+        }
+    }
+
+    fn size(&self) -> usize {
+        match self {
+            Values::F64(_) => 8,
+            Values::U8(_) => 1,
+            Values::U32(_) => 4,
+            Values::I64(_) | Values::Count { .. } => 8,
+        }
+    }
+
+    /// The number of values.
+    pub fn len(&self) -> usize {
+        match self {
+            Values::F64(v) => v.len(),
+            Values::U8(v) => v.len(),
+            Values::U32(v) => v.len(),
+            Values::I64(v) => v.len(),
+            Values::Count { n, .. } => *n,
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The values as f64 (exact for integers below 2^53).
+    pub fn to_f64(&self) -> Vec<f64> {
+        match self {
+            Values::F64(v) => v.to_vec(),
+            Values::U8(v) => v.iter().map(|&x| x as f64).collect(),
+            Values::U32(v) => v.iter().map(|&x| x as f64).collect(),
+            Values::I64(v) => v.iter().map(|&x| x as f64).collect(),
+            Values::Count { start, n } => (0..*n).map(|i| (start + i as i64) as f64).collect(),
+        }
+    }
+}
+
+/// A named data array with its number of components; `pick`: only these
+/// tuples of `values`, in this order (gathered while writing).
+pub struct Field<'a> {
     pub name: &'static str,
     pub components: usize,
-    pub values: Values,
+    pub values: Values<'a>,
+    pub pick: Option<&'a [usize]>,
 }
 
-/// Little-endian bytes of `v`, after a UInt64 byte count (VTK's binary
-/// header with header_type UInt64).
-fn counted_bytes<T: Copy, const N: usize>(v: &[T], le: impl Fn(T) -> [u8; N]) -> Vec<u8> {
-    let mut out = Vec::with_capacity(8 + N * v.len());
-    out.extend_from_slice(&((N * v.len()) as u64).to_le_bytes());
-    for &x in v {
-        out.extend_from_slice(&le(x));
+impl<'a> Field<'a> {
+    /// All of `values`.
+    pub fn new(name: &'static str, components: usize, values: Values<'a>) -> Self {
+        Field {
+            name,
+            components,
+            values,
+            pick: None,
+        }
     }
-    out
-}
 
-/// One data array, base64 binary (a UInt64 byte count, then the data) or
-/// ASCII.
-fn data_array(out: &mut String, name: &str, components: usize, v: &Values, ascii: bool) {
-    let vtk_type = match v {
-        Values::F64(_) => "Float64",
-        Values::U8(_) => "UInt8",
-        Values::U32(_) => "UInt32",
-        Values::I64(_) => "Int64",
-    };
-    let _ = write!(out, "        <DataArray type=\"{vtk_type}\" Name=\"{name}\" NumberOfComponents=\"{components}\" ");
-    if ascii {
-        let text = match v {
-            Values::F64(x) => ascii_of(x.iter()),
-            Values::U8(x) => ascii_of(x.iter()),
-            Values::U32(x) => ascii_of(x.iter()),
-            Values::I64(x) => ascii_of(x.iter()),
-        };
-        let _ = writeln!(out, "format=\"ascii\">\n{text}\n        </DataArray>");
-    } else {
-        let bytes = match v {
-            Values::F64(x) => counted_bytes(x, f64::to_le_bytes),
-            Values::U8(x) => counted_bytes(x, |b| [b]),
-            Values::U32(x) => counted_bytes(x, u32::to_le_bytes),
-            Values::I64(x) => counted_bytes(x, i64::to_le_bytes),
-        };
-        out.push_str("format=\"binary\">\n");
-        base64_into(out, &bytes);
-        out.push_str("\n        </DataArray>\n");
+    /// The tuples `pick` of `values`.
+    pub fn picked(
+        name: &'static str,
+        components: usize,
+        values: Values<'a>,
+        pick: &'a [usize],
+    ) -> Self {
+        Field {
+            name,
+            components,
+            values,
+            pick: Some(pick),
+        }
+    }
+
+    /// Values written.
+    fn len(&self) -> usize {
+        match self.pick {
+            Some(p) => p.len() * self.components,
+            None => self.values.len(),
+        }
     }
 }
 
-fn ascii_of<T: std::fmt::Display>(v: impl Iterator<Item = T>) -> String {
-    v.map(|x| x.to_string()).collect::<Vec<_>>().join(" ")
+/// An unstructured grid: points (3 components), point arrays, and cells by
+/// connectivity, offsets (Int64) and VTK cell types (UInt8).
+pub struct Grid<'a> {
+    pub points: Field<'a>,
+    pub point_data: Vec<Field<'a>>,
+    pub connectivity: Field<'a>,
+    pub offsets: Field<'a>,
+    pub types: Field<'a>,
 }
 
-/// The `.vtu` text of an unstructured grid: points (3 components each),
-/// point arrays, and cells given by connectivity, offsets and VTK types.
-pub fn grid(
-    points: Vec<f64>,
-    point_data: &[Field],
-    connectivity: Vec<i64>,
-    offsets: Vec<i64>,
-    types: Vec<u8>,
-    ascii: bool,
-) -> String {
-    let n = points.len() / 3;
+impl<'a> Grid<'a> {
+    /// A grid of `VTK_VERTEX` cells, one per point (connectivity and
+    /// offsets counted, not stored).
+    pub fn vertices(points: Field<'a>, point_data: Vec<Field<'a>>, types: &'a [u8]) -> Self {
+        let n = points.len() / 3;
+        Grid {
+            points,
+            point_data,
+            connectivity: Field::new("connectivity", 1, Values::Count { start: 0, n }),
+            offsets: Field::new("offsets", 1, Values::Count { start: 1, n }),
+            types: Field::new("types", 1, Values::U8(Cow::Borrowed(&types[..n]))),
+        }
+    }
+}
+
+/// Values in pieces of at most this many (gathered, counted or converted
+/// to bytes a piece at a time).
+const PIECE: usize = 8192;
+
+/// Where array values go, a piece at a time.
+trait Sink {
+    fn put<T: Scalar>(&mut self, v: &[T]) -> std::io::Result<()>;
+}
+
+/// Feeds the values of `f` to `sink` in order, gathering picked tuples.
+fn feed(f: &Field, sink: &mut impl Sink) -> std::io::Result<()> {
+    fn typed<T: Scalar>(
+        v: &[T],
+        c: usize,
+        pick: Option<&[usize]>,
+        sink: &mut impl Sink,
+    ) -> std::io::Result<()> {
+        let Some(pick) = pick else {
+            return sink.put(v);
+        };
+        let per = (PIECE / c).max(1);
+        let mut buf = Vec::with_capacity(per * c);
+        for part in pick.chunks(per) {
+            buf.clear();
+            for &i in part {
+                buf.extend_from_slice(&v[i * c..(i + 1) * c]);
+            }
+            sink.put(&buf)?;
+        }
+        Ok(())
+    }
+    let (c, p) = (f.components, f.pick);
+    match &f.values {
+        Values::F64(v) => typed(v, c, p, sink),
+        Values::U8(v) => typed(v, c, p, sink),
+        Values::U32(v) => typed(v, c, p, sink),
+        Values::I64(v) => typed(v, c, p, sink),
+        Values::Count { start, n } => {
+            let mut buf = Vec::with_capacity(PIECE.min(*n));
+            for a in (0..*n).step_by(PIECE) {
+                buf.clear();
+                buf.extend((a..(a + PIECE).min(*n)).map(|i| start + i as i64));
+                sink.put(&buf)?;
+            }
+            Ok(())
+        }
+    }
+}
+
+/// Little-endian bytes into a growing buffer (base64 input).
+struct Bytes(Vec<u8>);
+
+impl Sink for Bytes {
+    fn put<T: Scalar>(&mut self, v: &[T]) -> std::io::Result<()> {
+        let at = self.0.len();
+        self.0.resize(at + v.len() * T::SIZE, 0);
+        for (o, &x) in self.0[at..].chunks_exact_mut(T::SIZE).zip(v) {
+            x.put_le(o);
+        }
+        Ok(())
+    }
+}
+
+/// Space-separated text.
+struct Text(String);
+
+impl Sink for Text {
+    fn put<T: Scalar>(&mut self, v: &[T]) -> std::io::Result<()> {
+        for x in v {
+            if !self.0.is_empty() {
+                self.0.push(' ');
+            }
+            let _ = write!(self.0, "{x}");
+        }
+        Ok(())
+    }
+}
+
+/// Bytes to a writer through one buffer of `OUT_BUFFER` bytes: values are
+/// converted to little-endian bytes straight into it, and it is handed to
+/// the writer whole (one large write per buffer).
+struct Out<'w, W: std::io::Write> {
+    w: &'w mut W,
+    buf: Vec<u8>,
+    bytes: u64,
+}
+
+/// The write size of the raw encoding, bytes.
+const OUT_BUFFER: usize = 1 << 20;
+
+impl<'w, W: std::io::Write> Out<'w, W> {
+    fn new(w: &'w mut W) -> Self {
+        Out {
+            w,
+            buf: Vec::with_capacity(OUT_BUFFER),
+            bytes: 0,
+        }
+    }
+
+    fn text(&mut self, s: &[u8]) -> std::io::Result<()> {
+        self.bytes += s.len() as u64;
+        if self.buf.len() + s.len() > OUT_BUFFER {
+            self.flush()?;
+        }
+        if s.len() >= OUT_BUFFER {
+            return self.w.write_all(s);
+        }
+        self.buf.extend_from_slice(s);
+        Ok(())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.w.write_all(&self.buf)?;
+        self.buf.clear();
+        Ok(())
+    }
+}
+
+impl<W: std::io::Write> Sink for Out<'_, W> {
+    fn put<T: Scalar>(&mut self, mut v: &[T]) -> std::io::Result<()> {
+        self.bytes += (v.len() * T::SIZE) as u64;
+        while !v.is_empty() {
+            let room = (OUT_BUFFER - self.buf.len()) / T::SIZE;
+            if room == 0 {
+                self.flush()?;
+                continue;
+            }
+            let (now, rest) = v.split_at(room.min(v.len()));
+            let at = self.buf.len();
+            self.buf.resize(at + now.len() * T::SIZE, 0);
+            for (o, &x) in self.buf[at..].chunks_exact_mut(T::SIZE).zip(now) {
+                x.put_le(o);
+            }
+            v = rest;
+        }
+        Ok(())
+    }
+}
+
+/// Writes the `.vtu` of `g` to `w`; returns the bytes written.
+pub fn write_grid<W: std::io::Write>(w: &mut W, g: &Grid, enc: Encoding) -> std::io::Result<u64> {
+    let n = g.points.len() / 3;
     let mut s = String::new();
     s.push_str("<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n");
     let _ = writeln!(
         s,
         "  <UnstructuredGrid>\n    <Piece NumberOfPoints=\"{n}\" NumberOfCells=\"{}\">",
-        types.len()
+        g.types.len()
     );
-    let scalars = point_data
-        .iter()
-        .find(|f| f.components == 1)
-        .map(|f| f.name);
-    let vectors = point_data
-        .iter()
-        .find(|f| f.components == 3)
-        .map(|f| f.name);
+    let scalars = g.point_data.iter().find(|f| f.components == 1);
+    let vectors = g.point_data.iter().find(|f| f.components == 3);
     s.push_str("      <PointData");
-    if let Some(x) = scalars {
-        let _ = write!(s, " Scalars=\"{x}\"");
+    if let Some(f) = scalars {
+        let _ = write!(s, " Scalars=\"{}\"", f.name);
     }
-    if let Some(x) = vectors {
-        let _ = write!(s, " Vectors=\"{x}\"");
+    if let Some(f) = vectors {
+        let _ = write!(s, " Vectors=\"{}\"", f.name);
     }
     s.push_str(">\n");
-    for f in point_data {
-        data_array(&mut s, f.name, f.components, &f.values, ascii);
+    let mut offset = 0u64;
+    let mut array = |s: &mut String, f: &Field| -> std::io::Result<()> {
+        let _ = write!(
+            s,
+            "        <DataArray type=\"{}\" Name=\"{}\" NumberOfComponents=\"{}\" ",
+            f.values.vtk_type(),
+            f.name,
+            f.components
+        );
+        match enc {
+            Encoding::Raw => {
+                let _ = writeln!(s, "format=\"appended\" offset=\"{offset}\"/>");
+                offset += 8 + (f.len() * f.values.size()) as u64;
+            }
+            Encoding::Base64 => {
+                let mut b = Bytes(Vec::with_capacity(8 + f.len() * f.values.size()));
+                b.0.extend_from_slice(&((f.len() * f.values.size()) as u64).to_le_bytes());
+                feed(f, &mut b)?;
+                s.push_str("format=\"binary\">\n");
+                base64_into(s, &b.0);
+                s.push_str("\n        </DataArray>\n");
+            }
+            Encoding::Ascii => {
+                let mut t = Text(String::new());
+                feed(f, &mut t)?;
+                let _ = writeln!(s, "format=\"ascii\">\n{}\n        </DataArray>", t.0);
+            }
+        }
+        Ok(())
+    };
+    for f in &g.point_data {
+        array(&mut s, f)?;
     }
     s.push_str("      </PointData>\n      <Points>\n");
-    data_array(&mut s, "Points", 3, &Values::F64(points), ascii);
+    array(&mut s, &g.points)?;
     s.push_str("      </Points>\n      <Cells>\n");
-    data_array(&mut s, "connectivity", 1, &Values::I64(connectivity), ascii);
-    data_array(&mut s, "offsets", 1, &Values::I64(offsets), ascii);
-    data_array(&mut s, "types", 1, &Values::U8(types), ascii);
-    s.push_str("      </Cells>\n    </Piece>\n  </UnstructuredGrid>\n</VTKFile>\n");
-    s
+    for f in [&g.connectivity, &g.offsets, &g.types] {
+        array(&mut s, f)?;
+    }
+    s.push_str("      </Cells>\n    </Piece>\n  </UnstructuredGrid>\n");
+    let mut out = Out::new(w);
+    if enc == Encoding::Raw {
+        s.push_str("  <AppendedData encoding=\"raw\">\n   _");
+        out.text(s.as_bytes())?;
+        let all = g
+            .point_data
+            .iter()
+            .chain([&g.points, &g.connectivity, &g.offsets, &g.types]);
+        for f in all {
+            out.text(&((f.len() * f.values.size()) as u64).to_le_bytes())?;
+            feed(f, &mut out)?;
+        }
+        out.text(b"\n  </AppendedData>\n</VTKFile>\n")?;
+    } else {
+        s.push_str("</VTKFile>\n");
+        out.text(s.as_bytes())?;
+    }
+    out.flush()?;
+    Ok(out.bytes)
+}
+
+/// The `.vtu` of `g` in memory.
+pub fn grid_bytes(g: &Grid, enc: Encoding) -> Vec<u8> {
+    let mut v = Vec::new();
+    write_grid(&mut v, g, enc).expect("writing to memory");
+    v
+}
+
+/// A data array read back from a `.vtu`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Array {
+    pub name: String,
+    pub components: usize,
+    /// The element holding it: `PointData`, `Points`, `Cells`, ...
+    pub section: String,
+    pub values: Values<'static>,
+}
+
+/// What [`read_vtu_arrays`] reads: the piece's sizes and every data array.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Vtu {
+    pub points: usize,
+    pub cells: usize,
+    pub arrays: Vec<Array>,
+}
+
+impl Vtu {
+    /// The array `name` of section `section`.
+    pub fn get(&self, section: &str, name: &str) -> Option<&Array> {
+        self.arrays
+            .iter()
+            .find(|a| a.section == section && a.name == name)
+    }
+
+    /// A point array's values as f64.
+    pub fn point_f64(&self, name: &str) -> Option<Vec<f64>> {
+        self.get("PointData", name).map(|a| a.values.to_f64())
+    }
+
+    /// The point arrays' names, in file order.
+    pub fn point_names(&self) -> Vec<&str> {
+        self.arrays
+            .iter()
+            .filter(|a| a.section == "PointData")
+            .map(|a| a.name.as_str())
+            .collect()
+    }
+}
+
+/// The value of attribute `key` in the tag text `tag`.
+fn attribute<'t>(tag: &'t str, key: &str) -> Option<&'t str> {
+    let mut at = 0;
+    while let Some(k) = tag[at..].find(key) {
+        let s = at + k;
+        at = s + key.len();
+        let before = tag[..s].chars().last();
+        if before.is_some_and(|c| c.is_ascii_whitespace()) && tag[at..].starts_with("=\"") {
+            let v = at + 2;
+            return tag[v..].find('"').map(|e| &tag[v..v + e]);
+        }
+    }
+    None
+}
+
+fn typed_values(ty: &str, bytes: &[u8]) -> Result<Values<'static>, String> {
+    fn of<T: Scalar>(b: &[u8]) -> Result<Vec<T>, String> {
+        if !b.len().is_multiple_of(T::SIZE) {
+            return Err(format!(
+                "{} bytes is not a whole number of {} values",
+                b.len(),
+                T::VTK
+            ));
+        }
+        Ok(b.chunks_exact(T::SIZE).map(T::from_le).collect())
+    }
+    Ok(match ty {
+        "Float64" => Values::F64(of(bytes)?.into()),
+        "UInt8" => Values::U8(of(bytes)?.into()),
+        "UInt32" => Values::U32(of(bytes)?.into()),
+        "Int64" => Values::I64(of(bytes)?.into()),
+        _ => return Err(format!("type {ty} is not one post vtk writes")),
+    })
+}
+
+fn ascii_values(ty: &str, text: &str) -> Result<Values<'static>, String> {
+    fn of<T: std::str::FromStr>(text: &str) -> Result<Vec<T>, String> {
+        text.split_ascii_whitespace()
+            .map(|t| t.parse().map_err(|_| format!("`{t}` is not a number")))
+            .collect()
+    }
+    Ok(match ty {
+        "Float64" => Values::F64(of(text)?.into()),
+        "UInt8" => Values::U8(of(text)?.into()),
+        "UInt32" => Values::U32(of(text)?.into()),
+        "Int64" => Values::I64(of(text)?.into()),
+        _ => return Err(format!("type {ty} is not one post vtk writes")),
+    })
+}
+
+/// Reads the data arrays of a `.vtu` as `post vtk` writes it, in any of
+/// the three encodings (little-endian, UInt64 headers, uncompressed, one
+/// piece); the message says what is wrong.
+pub fn read_vtu_arrays(bytes: &[u8]) -> Result<Vtu, String> {
+    let (head, data) = match bytes.windows(13).position(|w| w == b"<AppendedData") {
+        Some(a) => {
+            let u = bytes[a..]
+                .iter()
+                .position(|&b| b == b'_')
+                .ok_or("<AppendedData> without its `_` marker")?;
+            (&bytes[..a], Some(&bytes[a + u + 1..]))
+        }
+        None => (bytes, None),
+    };
+    let head = std::str::from_utf8(head).map_err(|e| format!("the XML is not UTF-8: {e}"))?;
+    let root = head
+        .find("<VTKFile")
+        .map(|a| &head[a..a + head[a..].find('>').unwrap_or(0)])
+        .ok_or("no <VTKFile>")?;
+    if attribute(root, "header_type") != Some("UInt64") {
+        return Err("header_type is not UInt64".into());
+    }
+    if attribute(root, "byte_order") != Some("LittleEndian") || root.contains("compressor") {
+        return Err("not little-endian and uncompressed".into());
+    }
+    let (mut points, mut cells) = (None, None);
+    let mut section = String::new();
+    let mut arrays = Vec::new();
+    let mut at = 0;
+    while let Some(k) = head[at..].find('<') {
+        let s = at + k;
+        let e = s + head[s..].find('>').ok_or("a tag is not closed")?;
+        let tag = &head[s + 1..e];
+        at = e + 1;
+        let name = tag.split_ascii_whitespace().next().unwrap_or("");
+        match name {
+            "Piece" => {
+                let num = |k: &str| attribute(tag, k).and_then(|v| v.parse::<usize>().ok());
+                points = num("NumberOfPoints");
+                cells = num("NumberOfCells");
+            }
+            "PointData" | "CellData" | "Points" | "Cells" | "FieldData" => {
+                section = name.to_string()
+            }
+            "DataArray" => {
+                let name = attribute(tag, "Name").ok_or("a DataArray without a Name")?;
+                let what = |m: String| format!("DataArray {name}: {m}");
+                let ty = attribute(tag, "type").ok_or_else(|| what("no type".into()))?;
+                let components = match attribute(tag, "NumberOfComponents") {
+                    None => 1,
+                    Some(c) => c
+                        .parse()
+                        .map_err(|_| what(format!("NumberOfComponents=\"{c}\"")))?,
+                };
+                let mut inline = || -> Result<&str, String> {
+                    let end = head[at..]
+                        .find("</DataArray>")
+                        .ok_or_else(|| what("not closed".into()))?;
+                    let text = &head[at..at + end];
+                    at += end;
+                    Ok(text)
+                };
+                let values = match attribute(tag, "format") {
+                    Some("appended") => {
+                        let data =
+                            data.ok_or_else(|| what("appended, but no <AppendedData>".into()))?;
+                        let off: usize = attribute(tag, "offset")
+                            .and_then(|o| o.parse().ok())
+                            .ok_or_else(|| what("no offset".into()))?;
+                        let count = data
+                            .get(off..off + 8)
+                            .ok_or_else(|| what(format!("offset {off} is past the data")))?;
+                        let count = u64::from_le_bytes(count.try_into().expect("8 bytes")) as usize;
+                        let b = data.get(off + 8..off + 8 + count).ok_or_else(|| {
+                            what(format!("{count} bytes claimed, fewer follow (truncated?)"))
+                        })?;
+                        typed_values(ty, b).map_err(what)?
+                    }
+                    Some("binary") => {
+                        let b = crate::particle_set::decode_base64(&[inline()?]).map_err(what)?;
+                        if b.len() < 8 {
+                            return Err(what("shorter than its header".into()));
+                        }
+                        let count =
+                            u64::from_le_bytes(b[..8].try_into().expect("8 bytes")) as usize;
+                        let b = b.get(8..8 + count).ok_or_else(|| {
+                            what(format!("{count} bytes claimed, fewer follow (truncated?)"))
+                        })?;
+                        typed_values(ty, b).map_err(what)?
+                    }
+                    Some("ascii") => ascii_values(ty, inline()?).map_err(what)?,
+                    f => return Err(what(format!("format {f:?}"))),
+                };
+                arrays.push(Array {
+                    name: name.to_string(),
+                    components,
+                    section: section.clone(),
+                    values,
+                });
+            }
+            _ => {}
+        }
+    }
+    Ok(Vtu {
+        points: points.ok_or("no <Piece NumberOfPoints=...>")?,
+        cells: cells.ok_or("no <Piece NumberOfCells=...>")?,
+        arrays,
+    })
 }
 
 /// Which particles the fluid series holds.
@@ -231,7 +742,7 @@ pub fn parse_fields(spec: &str) -> Result<Vec<String>, String> {
 pub struct ExportOptions {
     /// Every N-th frame of those in the time window.
     pub every: usize,
-    pub ascii: bool,
+    pub encoding: Encoding,
     pub selection: Selection,
     /// Point arrays to write (all when `None`); names from [`field_names`].
     pub fields: Option<Vec<String>>,
@@ -248,7 +759,7 @@ impl Default for ExportOptions {
     fn default() -> Self {
         ExportOptions {
             every: 1,
-            ascii: false,
+            encoding: Encoding::Raw,
             selection: Selection::All,
             fields: None,
             from: None,
@@ -267,97 +778,135 @@ impl ExportOptions {
     }
 }
 
-fn vertices(n: usize) -> (Vec<i64>, Vec<i64>, Vec<u8>) {
-    let n = n as i64;
-    ((0..n).collect(), (1..=n).collect(), vec![1u8; n as usize]) // VTK_VERTEX
+/// What a worker keeps from one frame to the next: the frame read, the
+/// file's bytes, the particles chosen and the vertex cell types, so that
+/// converting a frame allocates nothing the last one did not.
+#[derive(Default)]
+pub struct Scratch {
+    frame: Frame,
+    bytes: Vec<u8>,
+    idx: Vec<usize>,
+    ones: Vec<u8>,
 }
 
-/// The `pressure` and `velocity` arrays of the particles `idx` of a frame.
-fn pressure_velocity(f: &Frame, idx: &[usize]) -> Vec<Field> {
-    vec![
+impl Scratch {
+    /// `n` vertex cell types (VTK_VERTEX = 1).
+    fn vertex_types(ones: &mut Vec<u8>, n: usize) -> &[u8] {
+        if ones.len() < n {
+            ones.resize(n, 1);
+        }
+        &ones[..n]
+    }
+}
+
+/// The `pressure` and `velocity` arrays of the particles `pick` of a
+/// frame (all of them for `None`).
+fn pressure_velocity<'a>(f: &'a Frame, pick: Option<&'a [usize]>) -> [Field<'a>; 2] {
+    [
         Field {
             name: "pressure",
             components: 1,
-            values: Values::F64(idx.iter().map(|&i| f.pressure[i]).collect()),
+            values: Values::F64(Cow::Borrowed(&f.pressure)),
+            pick,
         },
         Field {
             name: "velocity",
             components: 3,
-            values: Values::F64(idx.iter().flat_map(|&i| f.vel[i]).collect()),
+            values: Values::F64(Cow::Borrowed(f.vel.as_flattened())),
+            pick,
         },
     ]
 }
 
-/// The `.vtu` text of a frame's particles that no body owns (`owned[id]`),
-/// with point arrays `pressure` (Pa), `velocity` (m/s), `kind` (0 fluid,
-/// 1 wall, 2 dummy), `free_surface` (0/1) and `id`.
-pub fn fluid_grid(f: &Frame, owned: &[bool], opts: &ExportOptions) -> String {
-    let idx: Vec<usize> = (0..f.id.len())
-        .filter(|&i| !owned.get(f.id[i] as usize).copied().unwrap_or(false))
-        .filter(|&i| opts.selection == Selection::All || f.kind[i] == 0)
-        .collect();
-    let mut fields = pressure_velocity(f, &idx);
-    fields.extend([
-        Field {
-            name: "kind",
+/// Writes the `.vtu` of a frame's particles that no body owns
+/// (`owned[id]`), with point arrays `pressure` (Pa), `velocity` (m/s),
+/// `kind` (0 fluid, 1 wall, 2 dummy), `free_surface` (0/1) and `id`.
+/// The arrays are written from the frame's own (gathered when some
+/// particles are left out).
+fn write_fluid<W: std::io::Write>(
+    w: &mut W,
+    f: &Frame,
+    owned: &[bool],
+    opts: &ExportOptions,
+    idx: &mut Vec<usize>,
+    ones: &mut Vec<u8>,
+) -> std::io::Result<u64> {
+    idx.clear();
+    idx.extend(
+        (0..f.id.len())
+            .filter(|&i| !owned.get(f.id[i] as usize).copied().unwrap_or(false))
+            .filter(|&i| opts.selection == Selection::All || f.kind[i] == 0),
+    );
+    // All of them, in order: the frame's arrays as they are.
+    let pick = (idx.len() < f.id.len()).then_some(&idx[..]);
+    let mut fields = Vec::from(pressure_velocity(f, pick));
+    for (name, values) in [
+        ("kind", Values::U8(Cow::Borrowed(&f.kind))),
+        ("free_surface", Values::U8(Cow::Borrowed(&f.free_surface))),
+        ("id", Values::U32(Cow::Borrowed(&f.id))),
+    ] {
+        fields.push(Field {
+            name,
             components: 1,
-            values: Values::U8(idx.iter().map(|&i| f.kind[i]).collect()),
-        },
-        Field {
-            name: "free_surface",
-            components: 1,
-            values: Values::U8(idx.iter().map(|&i| f.free_surface[i]).collect()),
-        },
-        Field {
-            name: "id",
-            components: 1,
-            values: Values::U32(idx.iter().map(|&i| f.id[i]).collect()),
-        },
-    ]);
+            values,
+            pick,
+        });
+    }
     opts.keep(&mut fields);
-    let (c, o, t) = vertices(idx.len());
-    grid(
-        idx.iter().flat_map(|&i| f.pos[i]).collect(),
-        &fields,
-        c,
-        o,
-        t,
-        opts.ascii,
-    )
+    let points = Field {
+        name: "Points",
+        components: 3,
+        values: Values::F64(Cow::Borrowed(f.pos.as_flattened())),
+        pick,
+    };
+    let g = Grid::vertices(points, fields, Scratch::vertex_types(ones, idx.len()));
+    write_grid(w, &g, opts.encoding)
 }
 
-/// The `.vtu` text of every particle of a frame (fluid, wall and dummy
-/// alike; `Selection::Fluid`: fluid only), the arrays of [`fluid_grid`].
-pub fn unstructured_grid(f: &Frame, sel: Selection, ascii: bool) -> String {
+/// The `.vtu` of a frame's particles that no body owns (`owned[id]`), the
+/// fluid series' file (see [`export`]).
+pub fn fluid_grid(f: &Frame, owned: &[bool], opts: &ExportOptions) -> Vec<u8> {
+    let mut v = Vec::new();
+    write_fluid(&mut v, f, owned, opts, &mut Vec::new(), &mut Vec::new())
+        .expect("writing to memory");
+    v
+}
+
+/// The `.vtu` of every particle of a frame (fluid, wall and dummy alike;
+/// `Selection::Fluid`: fluid only), the arrays of [`fluid_grid`].
+pub fn unstructured_grid(f: &Frame, sel: Selection, encoding: Encoding) -> Vec<u8> {
     let opts = ExportOptions {
         selection: sel,
-        ascii,
+        encoding,
         ..Default::default()
     };
     fluid_grid(f, &[], &opts)
 }
 
-/// The `.vtu` text of the bodies' boundary particles of a frame: point
+/// Writes the `.vtu` of the bodies' boundary particles of a frame: point
 /// arrays `pressure`, `velocity`, `normal` (inward, global: the body-frame
 /// normal turned with the body, and a beam's with its node's rotation, as
 /// the solver turns it; the body-frame normal when `s` is missing),
 /// `kind` (1 wall, 2 dummy), `body` (index in the case), `group` (beam
 /// node; -1 elsewhere), `element` (solid hexahedron; -1 elsewhere) and
-/// `id`. Fails if the frame lacks a particle of the map.
-pub fn boundary_grid(
+/// `id`. Fails (writing nothing) if the frame lacks a particle of the map.
+fn write_boundary<W: std::io::Write>(
+    w: &mut W,
     f: &Frame,
     map: &BoundaryMap,
     s: Option<&StructureFrame>,
     opts: &ExportOptions,
-) -> Result<String, String> {
-    let mut idx = Vec::with_capacity(map.id.len());
+    idx: &mut Vec<usize>,
+    ones: &mut Vec<u8>,
+) -> Result<u64, BoundaryError> {
+    idx.clear();
     for &id in &map.id {
         match f.id.get(id as usize) {
             Some(&x) if x == id => idx.push(id as usize),
             _ => {
-                return Err(format!(
+                return Err(BoundaryError::Missing(format!(
                     "boundary particle {id} of frames/boundary_map.json is not in the frame"
-                ))
+                )))
             }
         }
     }
@@ -387,52 +936,57 @@ pub fn boundary_grid(
             [n.x, n.y, n.z]
         })
         .collect();
-    let mut fields = pressure_velocity(f, &idx);
+    let pick = Some(&idx[..]);
+    let mut fields = Vec::from(pressure_velocity(f, pick));
     fields.extend([
-        Field {
-            name: "normal",
-            components: 3,
-            values: Values::F64(normal),
-        },
+        Field::new("normal", 3, Values::F64(normal.into())),
         Field {
             name: "kind",
             components: 1,
-            values: Values::U8(idx.iter().map(|&i| f.kind[i]).collect()),
+            values: Values::U8(Cow::Borrowed(&f.kind)),
+            pick,
         },
-        Field {
-            name: "body",
-            components: 1,
-            values: Values::U32(map.body.clone()),
-        },
-        Field {
-            name: "group",
-            components: 1,
-            values: Values::I64(map.group.clone()),
-        },
-        Field {
-            name: "element",
-            components: 1,
-            values: Values::I64(map.element.clone()),
-        },
-        Field {
-            name: "id",
-            components: 1,
-            values: Values::U32(map.id.clone()),
-        },
+        Field::new("body", 1, Values::U32(Cow::Borrowed(&map.body))),
+        Field::new("group", 1, Values::I64(Cow::Borrowed(&map.group))),
+        Field::new("element", 1, Values::I64(Cow::Borrowed(&map.element))),
+        Field::new("id", 1, Values::U32(Cow::Borrowed(&map.id))),
     ]);
     opts.keep(&mut fields);
-    let (c, o, t) = vertices(idx.len());
-    Ok(grid(
-        idx.iter().flat_map(|&i| f.pos[i]).collect(),
-        &fields,
-        c,
-        o,
-        t,
-        opts.ascii,
-    ))
+    let points = Field {
+        name: "Points",
+        components: 3,
+        values: Values::F64(Cow::Borrowed(f.pos.as_flattened())),
+        pick,
+    };
+    let g = Grid::vertices(points, fields, Scratch::vertex_types(ones, idx.len()));
+    write_grid(w, &g, opts.encoding).map_err(BoundaryError::Io)
 }
 
-/// The `.vtu` text of a structure frame: every body's nodes (deformed,
+/// Why the boundary series' file of a frame was not written.
+#[derive(Debug)]
+enum BoundaryError {
+    /// The frame lacks a particle of the map: the frame is skipped.
+    Missing(String),
+    Io(std::io::Error),
+}
+
+/// The `.vtu` of the bodies' boundary particles of a frame (see
+/// [`export`]). Fails if the frame lacks a particle of the map.
+pub fn boundary_grid(
+    f: &Frame,
+    map: &BoundaryMap,
+    s: Option<&StructureFrame>,
+    opts: &ExportOptions,
+) -> Result<Vec<u8>, String> {
+    let mut v = Vec::new();
+    match write_boundary(&mut v, f, map, s, opts, &mut Vec::new(), &mut Vec::new()) {
+        Ok(_) => Ok(v),
+        Err(BoundaryError::Missing(e)) => Err(e),
+        Err(BoundaryError::Io(e)) => Err(e.to_string()),
+    }
+}
+
+/// The `.vtu` of a structure frame: every body's nodes (deformed,
 /// global) with point arrays `displacement` (elastic, body frame),
 /// `rotation` (beams), `von_mises` (solids, Pa), `body` (index), and for
 /// beams `area` (m²), `second_moment` (m⁴), `mass_per_length` (kg/m),
@@ -440,17 +994,25 @@ pub fn boundary_grid(
 /// (body frame, see [`crate::beam::Beam::section_resultants`]); an array
 /// a body lacks is 0 on its nodes. Cells are VTK_HEXAHEDRON, VTK_LINE
 /// (beams) or VTK_VERTEX (rigid bodies, at the cg).
-pub fn structure_grid(f: &StructureFrame, ascii: bool) -> String {
-    structure_grid_with(
+pub fn structure_grid(f: &StructureFrame, encoding: Encoding) -> Vec<u8> {
+    let mut v = Vec::new();
+    write_structure(
+        &mut v,
         f,
         &ExportOptions {
-            ascii,
+            encoding,
             ..Default::default()
         },
     )
+    .expect("writing to memory");
+    v
 }
 
-fn structure_grid_with(f: &StructureFrame, opts: &ExportOptions) -> String {
+fn write_structure<W: std::io::Write>(
+    w: &mut W,
+    f: &StructureFrame,
+    opts: &ExportOptions,
+) -> std::io::Result<u64> {
     let mut pts = Vec::new();
     let (mut disp, mut rot, mut vm, mut body) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut area, mut inertia, mut mass) = (Vec::new(), Vec::new(), Vec::new());
@@ -485,25 +1047,13 @@ fn structure_grid_with(f: &StructureFrame, opts: &ExportOptions) -> String {
             types.push(if c.len() == 8 { 12u8 } else { 3u8 });
         }
     }
-    let scalar = |name, v| Field {
-        name,
-        components: 1,
-        values: Values::F64(v),
-    };
-    let vector = |name, v| Field {
-        name,
-        components: 3,
-        values: Values::F64(v),
-    };
+    let scalar = |name, v: Vec<f64>| Field::new(name, 1, Values::F64(v.into()));
+    let vector = |name, v: Vec<f64>| Field::new(name, 3, Values::F64(v.into()));
     let mut fields = vec![
         scalar("von_mises", vm),
         vector("displacement", disp),
         vector("rotation", rot),
-        Field {
-            name: "body",
-            components: 1,
-            values: Values::U32(body),
-        },
+        Field::new("body", 1, Values::U32(body.into())),
         scalar("area", area),
         scalar("second_moment", inertia),
         scalar("mass_per_length", mass),
@@ -511,7 +1061,14 @@ fn structure_grid_with(f: &StructureFrame, opts: &ExportOptions) -> String {
         vector("shear_force", shear),
     ];
     opts.keep(&mut fields);
-    grid(pts, &fields, conn, offs, types, opts.ascii)
+    let g = Grid {
+        points: vector("Points", pts),
+        point_data: fields,
+        connectivity: Field::new("connectivity", 1, Values::I64(conn.into())),
+        offsets: Field::new("offsets", 1, Values::I64(offs.into())),
+        types: Field::new("types", 1, Values::U8(types.into())),
+    };
+    write_grid(w, &g, opts.encoding)
 }
 
 /// A `.pvd` collection of (time, relative file) pairs.
@@ -634,13 +1191,15 @@ fn jobs(run_dir: &Path) -> std::io::Result<(Vec<Job>, Skipped)> {
     Ok((by_k.into_values().collect(), skipped))
 }
 
-/// Converts one output time into its `.vtu` files.
+/// Converts one output time into its `.vtu` files, each written straight
+/// to a temporary file and renamed.
 fn convert(
     job: &Job,
     out_dir: &Path,
     map: Option<&BoundaryMap>,
     owned: &[bool],
     opts: &ExportOptions,
+    scratch: &mut Scratch,
 ) -> std::io::Result<Done> {
     let mut done = Done::default();
     let structure = match &job.structure {
@@ -653,15 +1212,53 @@ fn convert(
         },
         None => None,
     };
-    let mut texts: Vec<(usize, f64, String)> = Vec::new();
+    let file = |series: usize| {
+        let name = format!("{}_{:06}.vtu", SERIES[series], job.k);
+        (out_dir.join(&name), format!("vtk/{name}"))
+    };
+    let named = |path: &Path, e: std::io::Error| {
+        std::io::Error::new(e.kind(), format!("{}: {e}", path.display()))
+    };
+    // Writes one file; `Ok(None)`: skipped (nothing left behind).
+    let write = |series: usize,
+                 time: f64,
+                 done: &mut Done,
+                 body: &mut dyn FnMut(&mut std::fs::File) -> std::io::Result<u64>|
+     -> std::io::Result<()> {
+        let (path, rel) = file(series);
+        let bytes = frame::write_atomic_with(&path, |w| body(w)).map_err(|e| named(&path, e))?;
+        done.bytes += bytes;
+        done.files.push((series, time, rel));
+        Ok(())
+    };
     if let Some(p) = &job.particles {
-        match frame::read(p) {
-            Ok(f) => {
-                texts.push((0, f.time, fluid_grid(&f, owned, opts)));
+        let Scratch {
+            frame: f,
+            bytes,
+            idx,
+            ones,
+        } = scratch;
+        match frame::read_into(p, bytes, f) {
+            Ok(()) => {
+                let time = f.time;
+                write(0, time, &mut done, &mut |w| {
+                    write_fluid(w, f, owned, opts, idx, ones)
+                })?;
                 if let Some(m) = map {
-                    match boundary_grid(&f, m, structure.as_ref(), opts) {
-                        Ok(t) => texts.push((1, f.time, t)),
-                        Err(e) => done.skipped.push((p.clone(), e)),
+                    // The map is checked against the frame before a file is made.
+                    let missing = m.id.iter().find(|&&id| f.id.get(id as usize) != Some(&id));
+                    match missing {
+                        Some(id) => done.skipped.push((
+                            p.clone(),
+                            format!("boundary particle {id} of frames/boundary_map.json is not in the frame"),
+                        )),
+                        None => write(1, time, &mut done, &mut |w| {
+                            write_boundary(w, f, m, structure.as_ref(), opts, idx, ones)
+                                .map_err(|e| match e {
+                                    BoundaryError::Io(e) => e,
+                                    BoundaryError::Missing(m) => std::io::Error::other(m),
+                                })
+                        })?,
                     }
                 }
             }
@@ -669,15 +1266,7 @@ fn convert(
         }
     }
     if let Some(s) = &structure {
-        texts.push((2, s.time, structure_grid_with(s, opts)));
-    }
-    for (series, time, text) in texts {
-        let name = format!("{}_{:06}.vtu", SERIES[series], job.k);
-        let path = out_dir.join(&name);
-        frame::write_atomic(&path, text.as_bytes())
-            .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))?;
-        done.bytes += text.len() as u64;
-        done.files.push((series, time, format!("vtk/{name}")));
+        write(2, s.time, &mut done, &mut |w| write_structure(w, s, opts))?;
     }
     Ok(done)
 }
@@ -736,8 +1325,8 @@ fn export_frames(run_dir: &Path, opts: &ExportOptions) -> std::io::Result<Export
     let start = std::time::Instant::now();
     let done: Vec<std::io::Result<Done>> = chosen
         .par_iter()
-        .map(|job| {
-            let d = convert(job, &out_dir, map.as_ref(), &owned, opts);
+        .map_init(Scratch::default, |scratch, job| {
+            let d = convert(job, &out_dir, map.as_ref(), &owned, opts, scratch);
             let mut p = progress.lock().expect("progress lock");
             p.0 += 1;
             if let Ok(d) = &d {
@@ -822,5 +1411,96 @@ mod tests {
             }
             assert_eq!(base64(&bytes), want, "length {len}");
         }
+    }
+
+    /// A small grid with a picked (gathered) array, a counted one and a
+    /// stored one reads back the same in every encoding, values bit for
+    /// bit (ASCII: shortest round-trip printing).
+    #[test]
+    fn every_encoding_reads_back_what_was_written() {
+        let pos: Vec<f64> = (0..15).map(|i| i as f64 * 0.1 + 1e-17).collect();
+        let p = [1.5, -0.0, f64::MIN_POSITIVE, 1e300, std::f64::consts::PI];
+        let ids = [7u32, 8, 9, 10, 11];
+        let pick = [4usize, 0, 2];
+        let types = [1u8; 3];
+        for enc in [Encoding::Raw, Encoding::Base64, Encoding::Ascii] {
+            let g = Grid::vertices(
+                Field::picked("Points", 3, Values::F64(Cow::Borrowed(&pos)), &pick),
+                vec![
+                    Field::picked("pressure", 1, Values::F64(Cow::Borrowed(&p)), &pick),
+                    Field::picked("id", 1, Values::U32(Cow::Borrowed(&ids)), &pick),
+                    Field::new("group", 1, Values::I64(vec![-1, 5, 1 << 40].into())),
+                ],
+                &types,
+            );
+            let bytes = grid_bytes(&g, enc);
+            let v = read_vtu_arrays(&bytes).unwrap_or_else(|e| panic!("{enc:?}: {e}"));
+            assert_eq!((v.points, v.cells), (3, 3), "{enc:?}");
+            assert_eq!(v.point_names(), ["pressure", "id", "group"]);
+            let bits = |x: Vec<f64>| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(
+                bits(v.point_f64("pressure").unwrap()),
+                bits(vec![p[4], p[0], p[2]])
+            );
+            assert_eq!(
+                v.get("PointData", "id").unwrap().values,
+                Values::U32(vec![11, 7, 9].into())
+            );
+            assert_eq!(
+                v.get("PointData", "group").unwrap().values,
+                Values::I64(vec![-1, 5, 1 << 40].into())
+            );
+            let want: Vec<f64> = pick
+                .iter()
+                .flat_map(|&i| pos[3 * i..3 * i + 3].to_vec())
+                .collect();
+            assert_eq!(
+                bits(v.get("Points", "Points").unwrap().values.to_f64()),
+                bits(want)
+            );
+            assert_eq!(
+                v.get("Cells", "connectivity").unwrap().values,
+                Values::I64(vec![0, 1, 2].into())
+            );
+            assert_eq!(
+                v.get("Cells", "offsets").unwrap().values,
+                Values::I64(vec![1, 2, 3].into())
+            );
+            assert_eq!(
+                v.get("Cells", "types").unwrap().values,
+                Values::U8(vec![1, 1, 1].into())
+            );
+        }
+    }
+
+    /// Arrays longer than the write buffer (several flushes) and than a
+    /// gathering piece come back whole from the raw encoding.
+    #[test]
+    fn raw_arrays_longer_than_the_buffer_come_back_whole() {
+        let n = OUT_BUFFER / 8 + 3 * PIECE + 5;
+        let x: Vec<f64> = (0..3 * n).map(|i| i as f64).collect();
+        let pick: Vec<usize> = (0..n).rev().collect();
+        let types = vec![1u8; n];
+        let g = Grid::vertices(
+            Field::new("Points", 3, Values::F64(Cow::Borrowed(&x))),
+            vec![Field::picked(
+                "velocity",
+                3,
+                Values::F64(Cow::Borrowed(&x)),
+                &pick,
+            )],
+            &types,
+        );
+        let mut out = Vec::new();
+        let written = write_grid(&mut out, &g, Encoding::Raw).unwrap();
+        assert_eq!(written as usize, out.len());
+        let v = read_vtu_arrays(&out).unwrap();
+        assert_eq!(v.get("Points", "Points").unwrap().values.to_f64(), x);
+        let back = v.point_f64("velocity").unwrap();
+        assert_eq!(&back[..3], &x[3 * (n - 1)..]);
+        assert_eq!(&back[3 * n - 3..], &x[..3]);
+        let conn = v.get("Cells", "connectivity").unwrap().values.to_f64();
+        assert_eq!(conn.len(), n);
+        assert_eq!(conn[n - 1], (n - 1) as f64);
     }
 }

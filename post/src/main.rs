@@ -31,7 +31,10 @@ enum Command {
         /// Only every N-th frame (of those in the time window).
         #[arg(long, default_value_t = 1)]
         every: usize,
-        /// ASCII arrays instead of base64 binary (for debugging).
+        /// How the .vtu files store their arrays: raw (appended binary, the fastest), base64 (inline binary, plain text) or ascii (text, for debugging).
+        #[arg(long, default_value = "raw", value_name = "raw|base64|ascii")]
+        encoding: String,
+        /// Text arrays, for debugging: the same as --encoding ascii.
         #[arg(long)]
         ascii: bool,
         /// Only fluid particles in fluid.pvd (default: fluid, and the tank's wall and dummy, told apart by `kind`).
@@ -222,7 +225,8 @@ Series (each a .pvd collection of RUN/vtk/*.vtu, one file per frame):
 Examples:
   post vtk runs/plate
   post vtk runs/plate --every 5 --from 0.5 --to 1.0 --fields pressure,velocity,displacement
-  post vtk runs/plate --ascii --threads 1 --quiet";
+  post vtk runs/plate --encoding base64 --threads 1 --quiet
+  post vtk runs/plate --ascii";
 
 const CHART_HELP: &str = "Examples:
   post chart runs/wedge/probes.csv --columns A -o runs/wedge/A.png \\
@@ -246,6 +250,7 @@ fn main() -> ExitCode {
         Command::Vtk {
             run,
             every,
+            encoding,
             ascii,
             fluid_only,
             fields,
@@ -254,7 +259,7 @@ fn main() -> ExitCode {
             threads,
             quiet,
         } => vtk_command(
-            run, every, ascii, fluid_only, fields, from, to, threads, quiet,
+            run, every, &encoding, ascii, fluid_only, fields, from, to, threads, quiet,
         ),
         Command::Probes {
             run,
@@ -493,6 +498,7 @@ fn main() -> ExitCode {
 fn vtk_command(
     run: PathBuf,
     every: usize,
+    encoding: &str,
     ascii: bool,
     fluid_only: bool,
     fields: Option<String>,
@@ -531,9 +537,19 @@ fn vtk_command(
         Ok(f) => f,
         Err(e) => return bad(e),
     };
+    let encoding = match vtk::Encoding::parse(encoding) {
+        Ok(_) if ascii && encoding != "ascii" && encoding != "raw" => {
+            return bad(format!(
+                "--ascii with --encoding {encoding}: give one of them"
+            ))
+        }
+        Ok(_) if ascii => vtk::Encoding::Ascii,
+        Ok(e) => e,
+        Err(e) => return bad(e),
+    };
     let opts = vtk::ExportOptions {
         every,
-        ascii,
+        encoding,
         selection: if fluid_only {
             Selection::Fluid
         } else {
