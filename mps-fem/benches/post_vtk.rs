@@ -8,6 +8,7 @@
 use mps_fem::frame;
 use mps_fem::particles::{Kind, Particles};
 use mps_fem::vtk::{self, ExportOptions};
+use std::io::Write;
 use std::time::Instant;
 
 fn main() {
@@ -37,20 +38,52 @@ fn main() {
             frame::write(&path, k, k as f64 * 0.01, &p).unwrap();
         }
     }
-    println!("post vtk: {frames} frames of {n} particles (2D), binary");
+    println!("post vtk: {frames} frames of {n} particles (2D), raw binary; 3 runs each");
+    // Before each run: the disk as `dd if=/dev/zero of=FILE bs=8M
+    // count=128 conv=fsync` measures it (the machine may be shared).
+    let disk = || {
+        let path = run.join("disk.tmp");
+        let block = vec![0u8; 8 << 20];
+        let t = Instant::now();
+        let mut f = std::fs::File::create(&path).unwrap();
+        for _ in 0..128 {
+            f.write_all(&block).unwrap();
+        }
+        f.sync_all().unwrap();
+        let mbs = 128.0 * block.len() as f64 / 1e6 / t.elapsed().as_secs_f64();
+        std::fs::remove_file(&path).unwrap();
+        mbs
+    };
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
     for threads in [1, 2] {
         let opts = ExportOptions {
             threads: Some(threads),
             ..Default::default()
         };
-        let t = Instant::now();
-        let rep = vtk::export(run, &opts).unwrap();
-        let wall = t.elapsed().as_secs_f64();
-        let mb = rep.bytes as f64 / 1e6;
+        let (mut speeds, mut disks) = (Vec::new(), Vec::new());
+        for _ in 0..3 {
+            // A first conversion: no .vtu of an earlier one to replace.
+            let _ = std::fs::remove_dir_all(run.join("vtk"));
+            disks.push(disk());
+            let t = Instant::now();
+            let rep = vtk::export(run, &opts).unwrap();
+            let wall = t.elapsed().as_secs_f64();
+            let mb = rep.bytes as f64 / 1e6;
+            println!(
+                "  threads {threads}: {wall:.2} s, {mb:.0} MB written, {:.0} MB/s, {:.1} frames/s (disk {:.0} MB/s)",
+                mb / wall,
+                rep.files as f64 / wall,
+                disks.last().unwrap()
+            );
+            speeds.push(mb / wall);
+        }
+        let (s, d) = (median(speeds), median(disks));
         println!(
-            "  threads {threads}: {wall:.2} s, {mb:.0} MB written, {:.0} MB/s, {:.1} frames/s",
-            mb / wall,
-            rep.files as f64 / wall
+            "  threads {threads}: median {s:.0} MB/s, disk {d:.0} MB/s, ratio {:.2}",
+            s / d
         );
     }
 }

@@ -110,11 +110,7 @@ pub fn write_atomic_with<T>(
     path: &Path,
     write: impl FnOnce(&mut std::fs::File) -> std::io::Result<T>,
 ) -> std::io::Result<T> {
-    let name = path
-        .file_name()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{name}.tmp"));
+    let tmp = temporary(path);
     let done = (|| {
         let mut f = std::fs::File::create(&tmp)?;
         let out = write(&mut f)?;
@@ -126,6 +122,100 @@ pub fn write_atomic_with<T>(
         Err(e) => {
             let _ = std::fs::remove_file(&tmp);
             Err(e)
+        }
+    }
+}
+
+/// The temporary name a file is written under before its rename:
+/// `.NAME.tmp` in the same folder.
+fn temporary(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    path.with_file_name(format!(".{name}.tmp"))
+}
+
+/// A file written under its temporary name, waiting for sync and rename.
+type Pending = (std::fs::File, PathBuf, PathBuf);
+
+/// [`write_atomic_with`] with the sync and the rename done on a thread of
+/// its own, in the order the files were written: the writers go on while
+/// the disk catches up, and a file still appears under its name only once
+/// it is synced. At most `depth` written files wait (then `write` waits);
+/// [`Syncer::finish`] waits for all and gives the first error.
+pub struct Syncer {
+    tx: Option<std::sync::mpsc::SyncSender<Pending>>,
+    thread: Option<std::thread::JoinHandle<std::io::Result<()>>>,
+}
+
+impl Syncer {
+    pub fn new(depth: usize) -> Syncer {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Pending>(depth);
+        let thread = std::thread::spawn(move || {
+            let mut first = Ok(());
+            for (f, tmp, path) in rx {
+                let done = f.sync_all().and_then(|_| {
+                    drop(f);
+                    std::fs::rename(&tmp, &path)
+                });
+                if let Err(e) = done {
+                    let _ = std::fs::remove_file(&tmp);
+                    if first.is_ok() {
+                        first = Err(std::io::Error::new(
+                            e.kind(),
+                            format!("{}: {e}", path.display()),
+                        ));
+                    }
+                }
+            }
+            first
+        });
+        Syncer {
+            tx: Some(tx),
+            thread: Some(thread),
+        }
+    }
+
+    /// Writes `path` as [`write_atomic_with`] does, leaving the sync and
+    /// the rename to the syncer's thread.
+    pub fn write<T>(
+        &self,
+        path: &Path,
+        write: impl FnOnce(&mut std::fs::File) -> std::io::Result<T>,
+    ) -> std::io::Result<T> {
+        let tmp = temporary(path);
+        let written = std::fs::File::create(&tmp).and_then(|mut f| write(&mut f).map(|t| (f, t)));
+        let (f, out) = match written {
+            Ok(x) => x,
+            Err(e) => {
+                let _ = std::fs::remove_file(&tmp);
+                return Err(e);
+            }
+        };
+        let tx = self.tx.as_ref().expect("a syncer not finished");
+        if tx.send((f, tmp.clone(), path.to_path_buf())).is_err() {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(std::io::Error::other("the sync thread has stopped"));
+        }
+        Ok(out)
+    }
+
+    /// Waits until every file written is synced and renamed.
+    pub fn finish(mut self) -> std::io::Result<()> {
+        self.tx.take();
+        match self.thread.take().map(|t| t.join()) {
+            Some(Ok(r)) => r,
+            _ => Err(std::io::Error::other("the sync thread panicked")),
+        }
+    }
+}
+
+impl Drop for Syncer {
+    fn drop(&mut self) {
+        self.tx.take();
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
         }
     }
 }
@@ -372,4 +462,41 @@ pub fn read_boundary_map(run_dir: &Path) -> std::io::Result<Option<BoundaryMap>>
         return Err(bad(&path, "arrays of different lengths"));
     }
     Ok(Some(m))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Files written through a syncer are all under their names, whole,
+    /// once it finishes, with no temporary file left; a file that cannot
+    /// be created is an error at once and leaves nothing.
+    #[test]
+    fn a_syncer_renames_every_file_written_and_reports_a_failed_one() {
+        let dir = tempfile::tempdir().unwrap();
+        let s = Syncer::new(2);
+        for k in 0..10u8 {
+            let n = s
+                .write(&dir.path().join(format!("f{k}")), |f| {
+                    f.write_all(&[k; 1000]).map(|_| 1000)
+                })
+                .unwrap();
+            assert_eq!(n, 1000);
+        }
+        let missing = dir.path().join("no-such-folder/x");
+        assert!(s.write(&missing, |f| f.write_all(b"x")).is_err());
+        s.finish().unwrap();
+        let mut names: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        assert_eq!(names, (0..10).map(|k| format!("f{k}")).collect::<Vec<_>>());
+        for k in 0..10u8 {
+            assert_eq!(
+                std::fs::read(dir.path().join(format!("f{k}"))).unwrap(),
+                [k; 1000]
+            );
+        }
+    }
 }

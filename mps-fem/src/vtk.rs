@@ -1192,7 +1192,7 @@ fn jobs(run_dir: &Path) -> std::io::Result<(Vec<Job>, Skipped)> {
 }
 
 /// Converts one output time into its `.vtu` files, each written straight
-/// to a temporary file and renamed.
+/// to a temporary file, which `syncer` syncs and renames.
 fn convert(
     job: &Job,
     out_dir: &Path,
@@ -1200,6 +1200,7 @@ fn convert(
     owned: &[bool],
     opts: &ExportOptions,
     scratch: &mut Scratch,
+    syncer: &frame::Syncer,
 ) -> std::io::Result<Done> {
     let mut done = Done::default();
     let structure = match &job.structure {
@@ -1226,7 +1227,9 @@ fn convert(
                  body: &mut dyn FnMut(&mut std::fs::File) -> std::io::Result<u64>|
      -> std::io::Result<()> {
         let (path, rel) = file(series);
-        let bytes = frame::write_atomic_with(&path, |w| body(w)).map_err(|e| named(&path, e))?;
+        let bytes = syncer
+            .write(&path, |w| body(w))
+            .map_err(|e| named(&path, e))?;
         done.bytes += bytes;
         done.files.push((series, time, rel));
         Ok(())
@@ -1288,6 +1291,9 @@ pub fn export(run_dir: &Path, opts: &ExportOptions) -> std::io::Result<ExportRep
     Ok(rep)
 }
 
+/// Files written and waiting for their sync (see [`frame::Syncer`]).
+const SYNC_DEPTH: usize = 4;
+
 fn export_frames(run_dir: &Path, opts: &ExportOptions) -> std::io::Result<ExportReport> {
     let out_dir = run_dir.join("vtk");
     std::fs::create_dir_all(&out_dir)
@@ -1323,10 +1329,11 @@ fn export_frames(run_dir: &Path, opts: &ExportOptions) -> std::io::Result<Export
         crate::progress::Progress::new(!opts.progress, true),
     ));
     let start = std::time::Instant::now();
+    let syncer = frame::Syncer::new(SYNC_DEPTH);
     let done: Vec<std::io::Result<Done>> = chosen
         .par_iter()
         .map_init(Scratch::default, |scratch, job| {
-            let d = convert(job, &out_dir, map.as_ref(), &owned, opts, scratch);
+            let d = convert(job, &out_dir, map.as_ref(), &owned, opts, scratch, &syncer);
             let mut p = progress.lock().expect("progress lock");
             p.0 += 1;
             if let Ok(d) = &d {
@@ -1343,7 +1350,10 @@ fn export_frames(run_dir: &Path, opts: &ExportOptions) -> std::io::Result<Export
             d
         })
         .collect();
+    // Every file synced and renamed before the collections name them.
+    let synced = syncer.finish();
     progress.lock().expect("progress lock").2.finish();
+    synced?;
     let mut rep = ExportReport::default();
     let mut entries: [Vec<(f64, String)>; 3] = Default::default();
     for d in done {
