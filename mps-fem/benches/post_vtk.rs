@@ -43,7 +43,9 @@ fn main() {
     // count=128 conv=fsync` measures it (the machine may be shared).
     let disk = || {
         let path = run.join("disk.tmp");
-        let block = vec![0u8; 8 << 20];
+        // Not zeros: a calloc'd block would be the kernel's one zero page,
+        // copied from cache.
+        let block: Vec<u8> = (0..8usize << 20).map(|i| (i * 31 % 251) as u8).collect();
         let t = Instant::now();
         let mut f = std::fs::File::create(&path).unwrap();
         for _ in 0..128 {

@@ -3,8 +3,10 @@
 //! shows them as separate blocks: `fluid` (fluid particles and the tank's
 //! wall and dummy particles), `boundary` (the boundary particles of
 //! bodies) and `structure` (hexahedra, beam lines, rigid bodies' cgs).
-//! Particles are `VTK_VERTEX` cells; arrays are inline base64 binary or
-//! ASCII. Hand-written: the format is small, and this keeps the output
+//! Particles are `VTK_VERTEX` cells; arrays are raw appended binary (the
+//! default: written from the frame's arrays through one buffer), inline
+//! base64 or ASCII ([`Encoding`]); [`read_vtu_arrays`] reads them back.
+//! Hand-written: the format is small, and this keeps the output
 //! byte-stable and free of C build dependencies.
 
 use crate::frame::{self, BoundaryMap, Frame, StructureFrame};
