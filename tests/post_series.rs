@@ -484,3 +484,47 @@ fn read_csv_text(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
     let h = split(lines.next().unwrap());
     (h, lines.map(split).collect())
 }
+
+/// `post vtk --encoding`: raw appended data by default, base64 or ASCII
+/// inline on request (each read back to the same arrays), and an unknown
+/// encoding or `--ascii` with another encoding exits 2 naming the choices.
+#[test]
+fn post_vtk_encodings_through_the_binary() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = repo().join("cases/hydrostatic-2d.toml");
+    let out = run_case(&case, dir.path(), |c| {
+        c.simulation.end_time = 0.02;
+        c.simulation.output_interval = 0.01;
+    });
+    assert_eq!(out, Outcome::Finished);
+    let run = dir.path().to_str().unwrap();
+    let file = dir.path().join("vtk/fluid_000001.vtu");
+    let mut got = Vec::new();
+    for (args, marker) in [
+        (vec![], "format=\"appended\""),
+        (vec!["--encoding", "base64"], "format=\"binary\""),
+        (vec!["--ascii"], "format=\"ascii\""),
+    ] {
+        let mut a = vec!["vtk", run, "--quiet"];
+        a.extend(args);
+        ok(&a);
+        let bytes = std::fs::read(&file).unwrap();
+        assert!(
+            String::from_utf8_lossy(&bytes[..3000.min(bytes.len())]).contains(marker),
+            "{a:?}"
+        );
+        got.push(mps_fem::vtk::read_vtu_arrays(&bytes).unwrap());
+    }
+    assert!(got[0].points > 100);
+    assert_eq!(got[0], got[1]);
+    assert_eq!(got[0], got[2]);
+    let o = post(&["vtk", run, "--encoding", "zip"]);
+    assert_eq!(o.code, 2);
+    assert!(
+        o.stderr.contains("--encoding zip") && o.stderr.contains("raw, base64, ascii"),
+        "{}",
+        o.stderr
+    );
+    let o = post(&["vtk", run, "--ascii", "--encoding", "base64"]);
+    assert_eq!(o.code, 2, "{}", o.stderr);
+}
