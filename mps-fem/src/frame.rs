@@ -16,7 +16,7 @@ const END: &[u8; 8] = b"ENDFRAME";
 pub const VERSION: u32 = 1;
 
 /// A frame read back (dimension-free: vectors padded to 3 components).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct Frame {
     pub dim: usize,
     pub step: u64,
@@ -100,17 +100,124 @@ pub fn write<const D: usize>(
 /// Writes `bytes` to `path` through a temporary file in the same folder,
 /// synced and renamed.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    write_atomic_with(path, |f| f.write_all(bytes))
+}
+
+/// What [`write_atomic`] does, for a file written by `write` (straight to
+/// the file: buffer large writes yourself): a temporary file `.NAME.tmp`
+/// in the same folder, synced and renamed; removed again if `write` fails.
+pub fn write_atomic_with<T>(
+    path: &Path,
+    write: impl FnOnce(&mut std::fs::File) -> std::io::Result<T>,
+) -> std::io::Result<T> {
+    let tmp = temporary(path);
+    let done = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        let out = write(&mut f)?;
+        f.sync_all()?;
+        Ok(out)
+    })();
+    match done {
+        Ok(out) => std::fs::rename(&tmp, path).map(|_| out),
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(e)
+        }
+    }
+}
+
+/// The temporary name a file is written under before its rename:
+/// `.NAME.tmp` in the same folder.
+fn temporary(path: &Path) -> PathBuf {
     let name = path
         .file_name()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{name}.tmp"));
-    {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
+    path.with_file_name(format!(".{name}.tmp"))
+}
+
+/// A file written under its temporary name, waiting for sync and rename.
+type Pending = (std::fs::File, PathBuf, PathBuf);
+
+/// [`write_atomic_with`] with the sync and the rename done on a thread of
+/// its own, in the order the files were written: the writers go on while
+/// the disk catches up, and a file still appears under its name only once
+/// it is synced. At most `depth` written files wait (then `write` waits);
+/// [`Syncer::finish`] waits for all and gives the first error.
+pub struct Syncer {
+    tx: Option<std::sync::mpsc::SyncSender<Pending>>,
+    thread: Option<std::thread::JoinHandle<std::io::Result<()>>>,
+}
+
+impl Syncer {
+    pub fn new(depth: usize) -> Syncer {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Pending>(depth);
+        let thread = std::thread::spawn(move || {
+            let mut first = Ok(());
+            for (f, tmp, path) in rx {
+                let done = f.sync_all().and_then(|_| {
+                    drop(f);
+                    std::fs::rename(&tmp, &path)
+                });
+                if let Err(e) = done {
+                    let _ = std::fs::remove_file(&tmp);
+                    if first.is_ok() {
+                        first = Err(std::io::Error::new(
+                            e.kind(),
+                            format!("{}: {e}", path.display()),
+                        ));
+                    }
+                }
+            }
+            first
+        });
+        Syncer {
+            tx: Some(tx),
+            thread: Some(thread),
+        }
     }
-    std::fs::rename(&tmp, path)
+
+    /// Writes `path` as [`write_atomic_with`] does, leaving the sync and
+    /// the rename to the syncer's thread.
+    pub fn write<T>(
+        &self,
+        path: &Path,
+        write: impl FnOnce(&mut std::fs::File) -> std::io::Result<T>,
+    ) -> std::io::Result<T> {
+        let tmp = temporary(path);
+        let written = std::fs::File::create(&tmp).and_then(|mut f| write(&mut f).map(|t| (f, t)));
+        let (f, out) = match written {
+            Ok(x) => x,
+            Err(e) => {
+                let _ = std::fs::remove_file(&tmp);
+                return Err(e);
+            }
+        };
+        let tx = self.tx.as_ref().expect("a syncer not finished");
+        if tx.send((f, tmp.clone(), path.to_path_buf())).is_err() {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(std::io::Error::other("the sync thread has stopped"));
+        }
+        Ok(out)
+    }
+
+    /// Waits until every file written is synced and renamed.
+    pub fn finish(mut self) -> std::io::Result<()> {
+        self.tx.take();
+        match self.thread.take().map(|t| t.join()) {
+            Some(Ok(r)) => r,
+            _ => Err(std::io::Error::other("the sync thread panicked")),
+        }
+    }
+}
+
+impl Drop for Syncer {
+    fn drop(&mut self) {
+        self.tx.take();
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
 }
 
 fn bad(path: &Path, what: &str) -> std::io::Error {
@@ -137,8 +244,18 @@ pub fn read_header(path: &Path) -> std::io::Result<(u64, f64)> {
 
 /// Reads a frame, refusing a truncated or foreign file.
 pub fn read(path: &Path) -> std::io::Result<Frame> {
-    let mut bytes = Vec::new();
-    std::fs::File::open(path)?.read_to_end(&mut bytes)?;
+    let mut f = Frame::default();
+    read_into(path, &mut Vec::new(), &mut f)?;
+    Ok(f)
+}
+
+/// [`read`] into `out`, reusing its arrays and `buf` (the file's bytes)
+/// from an earlier frame: no allocation when the sizes do not grow. On
+/// error `out` holds no frame in particular.
+pub fn read_into(path: &Path, buf: &mut Vec<u8>, out: &mut Frame) -> std::io::Result<()> {
+    buf.clear();
+    std::fs::File::open(path)?.read_to_end(buf)?;
+    let bytes = &buf[..];
     let mut at = 0usize;
     let mut take = |k: usize| -> std::io::Result<&[u8]> {
         if at + k > bytes.len() {
@@ -164,8 +281,9 @@ pub fn read(path: &Path) -> std::io::Result<Frame> {
     if dim != 2 && dim != 3 {
         return Err(bad(path, "dimension is not 2 or 3"));
     }
-    let step = u64_(take(8)?);
-    let time = f64_(take(8)?);
+    out.dim = dim;
+    out.step = u64_(take(8)?);
+    out.time = f64_(take(8)?);
     let n = u64_(take(8)?) as usize;
     // Each particle takes id, kind, flag, position, velocity and pressure.
     if n.saturating_mul(6 + 8 * (2 * dim + 1)) > bytes.len() {
@@ -174,40 +292,33 @@ pub fn read(path: &Path) -> std::io::Result<Frame> {
             "particle count larger than the file: truncated frame",
         ));
     }
-    let id = take(4 * n)?.chunks_exact(4).map(u32_).collect();
-    let kind: Vec<u8> = take(n)?.to_vec();
-    if kind.iter().any(|&k| Kind::from_u8(k).is_none()) {
+    out.id.clear();
+    out.id.extend(take(4 * n)?.chunks_exact(4).map(u32_));
+    out.kind.clear();
+    out.kind.extend_from_slice(take(n)?);
+    if out.kind.iter().any(|&k| Kind::from_u8(k).is_none()) {
         return Err(bad(path, "unknown particle kind"));
     }
-    let free_surface = take(n)?.to_vec();
-    let vecs = |b: &[u8]| -> Vec<[f64; 3]> {
-        b.chunks_exact(8 * dim)
-            .map(|c| {
-                let mut v = [0.0; 3];
-                for a in 0..dim {
-                    v[a] = f64_(&c[8 * a..8 * a + 8]);
-                }
-                v
-            })
-            .collect()
+    out.free_surface.clear();
+    out.free_surface.extend_from_slice(take(n)?);
+    let vecs = |b: &[u8], v: &mut Vec<[f64; 3]>| {
+        v.clear();
+        v.extend(b.chunks_exact(8 * dim).map(|c| {
+            let mut v = [0.0; 3];
+            for a in 0..dim {
+                v[a] = f64_(&c[8 * a..8 * a + 8]);
+            }
+            v
+        }));
     };
-    let pos = vecs(take(8 * dim * n)?);
-    let vel = vecs(take(8 * dim * n)?);
-    let pressure = take(8 * n)?.chunks_exact(8).map(f64_).collect();
+    vecs(take(8 * dim * n)?, &mut out.pos);
+    vecs(take(8 * dim * n)?, &mut out.vel);
+    out.pressure.clear();
+    out.pressure.extend(take(8 * n)?.chunks_exact(8).map(f64_));
     if take(8)? != END {
         return Err(bad(path, "frame does not end where it should"));
     }
-    Ok(Frame {
-        dim,
-        step,
-        time,
-        id,
-        kind,
-        free_surface,
-        pos,
-        vel,
-        pressure,
-    })
+    Ok(())
 }
 
 /// The whole frames of a run folder, in frame order (temporary files skipped).
@@ -351,4 +462,41 @@ pub fn read_boundary_map(run_dir: &Path) -> std::io::Result<Option<BoundaryMap>>
         return Err(bad(&path, "arrays of different lengths"));
     }
     Ok(Some(m))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Files written through a syncer are all under their names, whole,
+    /// once it finishes, with no temporary file left; a file that cannot
+    /// be created is an error at once and leaves nothing.
+    #[test]
+    fn a_syncer_renames_every_file_written_and_reports_a_failed_one() {
+        let dir = tempfile::tempdir().unwrap();
+        let s = Syncer::new(2);
+        for k in 0..10u8 {
+            let n = s
+                .write(&dir.path().join(format!("f{k}")), |f| {
+                    f.write_all(&[k; 1000]).map(|_| 1000)
+                })
+                .unwrap();
+            assert_eq!(n, 1000);
+        }
+        let missing = dir.path().join("no-such-folder/x");
+        assert!(s.write(&missing, |f| f.write_all(b"x")).is_err());
+        s.finish().unwrap();
+        let mut names: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        assert_eq!(names, (0..10).map(|k| format!("f{k}")).collect::<Vec<_>>());
+        for k in 0..10u8 {
+            assert_eq!(
+                std::fs::read(dir.path().join(format!("f{k}"))).unwrap(),
+                [k; 1000]
+            );
+        }
+    }
 }
