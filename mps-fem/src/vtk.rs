@@ -854,6 +854,20 @@ fn write_fluid<W: std::io::Write>(
             pick,
         });
     }
+    write_particles(w, f, pick, fields, opts, ones, idx.len())
+}
+
+/// Writes the picked particles of a frame as vertices with `fields` (those
+/// `opts` keeps).
+fn write_particles<W: std::io::Write>(
+    w: &mut W,
+    f: &Frame,
+    pick: Option<&[usize]>,
+    mut fields: Vec<Field>,
+    opts: &ExportOptions,
+    ones: &mut Vec<u8>,
+    n: usize,
+) -> std::io::Result<u64> {
     opts.keep(&mut fields);
     let points = Field {
         name: "Points",
@@ -861,7 +875,7 @@ fn write_fluid<W: std::io::Write>(
         values: Values::F64(Cow::Borrowed(f.pos.as_flattened())),
         pick,
     };
-    let g = Grid::vertices(points, fields, Scratch::vertex_types(ones, idx.len()));
+    let g = Grid::vertices(points, fields, Scratch::vertex_types(ones, n));
     write_grid(w, &g, opts.encoding)
 }
 
@@ -953,15 +967,7 @@ fn write_boundary<W: std::io::Write>(
         Field::new("element", 1, Values::I64(Cow::Borrowed(&map.element))),
         Field::new("id", 1, Values::U32(Cow::Borrowed(&map.id))),
     ]);
-    opts.keep(&mut fields);
-    let points = Field {
-        name: "Points",
-        components: 3,
-        values: Values::F64(Cow::Borrowed(f.pos.as_flattened())),
-        pick,
-    };
-    let g = Grid::vertices(points, fields, Scratch::vertex_types(ones, idx.len()));
-    write_grid(w, &g, opts.encoding).map_err(BoundaryError::Io)
+    write_particles(w, f, pick, fields, opts, ones, idx.len()).map_err(BoundaryError::Io)
 }
 
 /// Why the boundary series' file of a frame was not written.
