@@ -57,10 +57,7 @@ pub fn run_case(case_path: &Path, dir: &Path, edit: impl FnOnce(&mut Case)) -> O
     run::prepare_folder(dir).unwrap();
     let opts = RunOptions {
         quiet: true,
-        case_text: text,
-        case_path: case_path.to_owned(),
-        threads: rayon::current_num_threads(),
-        all_nodes: false,
+        ..RunOptions::new(&case, text, case_path)
     };
     match case.simulation.dimension {
         2 => run::run(

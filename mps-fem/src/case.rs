@@ -129,6 +129,12 @@ pub struct Simulation {
     /// Steps between rows of probes.csv (1: every step).
     #[serde(default = "one")]
     pub probe_every: usize,
+    /// A checkpoint every this many steps (`run --checkpoint-every`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub checkpoint_every_steps: Option<u64>,
+    /// A checkpoint every this many minutes of wall time (default 30).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub checkpoint_every_minutes: Option<f64>,
 }
 
 fn one() -> usize {
@@ -518,6 +524,19 @@ impl Case {
         }
         if s.dt.is_some() && s.dt_max.is_some() {
             return Err(err("simulation.dt_max", "only goes with `courant`".into()));
+        }
+        if s.checkpoint_every_steps == Some(0) {
+            return Err(err(
+                "simulation.checkpoint_every_steps",
+                "must be at least 1 (steps between checkpoints); leave it out for none by step count".into(),
+            ));
+        }
+        if let Some(m) = s.checkpoint_every_minutes {
+            positive(
+                "simulation.checkpoint_every_minutes",
+                m,
+                "minutes of wall time",
+            )?;
         }
         if s.probe_every == 0 {
             return Err(err(

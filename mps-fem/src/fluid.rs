@@ -163,6 +163,9 @@ pub struct Fluid<const D: usize> {
     index_of_id: Vec<u32>,
     scratch: Vec<Vector<D>>,
     have_list: bool,
+    /// The positions of the last neighbour search (checkpoints rebuild
+    /// the list from them).
+    search_pos: Vec<Vector<D>>,
 }
 
 impl<const D: usize> Fluid<D> {
@@ -197,6 +200,7 @@ impl<const D: usize> Fluid<D> {
             index_of_id: Vec::new(),
             scratch: Vec::new(),
             have_list: false,
+            search_pos: Vec::new(),
         }
     }
 
@@ -257,7 +261,36 @@ impl<const D: usize> Fluid<D> {
             self.index_of_id[id as usize] = k as u32;
         }
         self.have_list = true;
+        self.search_pos.clone_from(&self.particles.pos);
         self.times.neighbours += t.elapsed().as_secs_f64();
+        Ok(())
+    }
+
+    /// The positions the neighbour list was built at (the current ones
+    /// before the first search).
+    pub fn search_positions(&self) -> Vec<Vector<D>> {
+        if self.have_list {
+            self.search_pos.clone()
+        } else {
+            self.particles.pos.clone()
+        }
+    }
+
+    /// Rebuilds the neighbour list (and the cell grid) as it was at the
+    /// last search, from the positions `at` of that search, for particles
+    /// that are still in that search's order (a checkpoint's restart).
+    pub fn restore_search(&mut self, at: Vec<Vector<D>>) -> Result<(), StepError> {
+        let ids = self.particles.id.clone();
+        let now = std::mem::replace(&mut self.particles.pos, at);
+        let res = self.search();
+        let at = std::mem::replace(&mut self.particles.pos, now);
+        res?;
+        if self.particles.id != ids {
+            return Err(StepError::Structure(
+                "the particles are not in the order of their last neighbour search".into(),
+            ));
+        }
+        self.search_pos = at;
         Ok(())
     }
 

@@ -38,6 +38,7 @@ pub mod beam;
 pub mod bench;
 pub mod body;
 pub mod case;
+pub mod checkpoint;
 pub mod collision;
 pub mod coupling;
 pub mod damping;

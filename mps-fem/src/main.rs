@@ -2,17 +2,20 @@
 
 use clap::{Parser, Subcommand};
 use mps_fem::case::{Case, CaseError};
+use mps_fem::checkpoint;
 use mps_fem::run::{self, Outcome, RunOptions};
 use mps_fem::state::Simulation;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 
 #[derive(Parser)]
 #[command(
     name = "mps-fem",
     version,
     about = "MPS-FEM hydroelastic solver (Zhang, Zhao & Wan 2022): runs and checks cases",
-    after_help = "Examples:\n  mps-fem check cases/dam-break-2d.toml\n  mps-fem run cases/dam-break-2d.toml --out runs/db2d\n  mps-fem run cases/dam-break-2d.toml --out runs/db2d-fine --dp 0.002 --threads 2\n  mps-fem bench"
+    after_help = "Examples:\n  mps-fem check cases/dam-break-2d.toml\n  mps-fem run cases/dam-break-2d.toml --out runs/db2d\n  mps-fem run cases/dam-break-2d.toml --out runs/db2d-fine --dp 0.002 --threads 2\n  mps-fem run cases/dam-break-2d.toml --out runs/db2d --checkpoint-every 500\n  mps-fem resume runs/db2d\n  mps-fem bench"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -49,6 +52,26 @@ enum Command {
         /// Every node of every elastic body in nodes.csv (default: the case's output_nodes).
         #[arg(long)]
         all_nodes: bool,
+        /// A checkpoint every N steps (overrides simulation.checkpoint_every_steps).
+        #[arg(long, value_name = "N")]
+        checkpoint_every: Option<u64>,
+    },
+    /// Continue a run from the newest whole checkpoint in its run folder.
+    #[command(
+        after_help = "Examples:\n  mps-fem resume runs/db2d\n  mps-fem resume runs/db2d --end 4.0 --threads 2\n\nThe CSVs are cut back to the checkpoint's rows and the frames after it are written again: the continued run is bit for bit the run that was not interrupted. A damaged newest checkpoint is skipped with a warning."
+    )]
+    Resume {
+        /// The run folder (holds case.toml and checkpoints/).
+        dir: PathBuf,
+        /// A new simulation.end_time (s), after the checkpoint's time.
+        #[arg(long)]
+        end: Option<f64>,
+        /// Worker threads (default: all cores); the results do not depend on it.
+        #[arg(long)]
+        threads: Option<usize>,
+        /// No progress on stderr.
+        #[arg(long, short)]
+        quiet: bool,
     },
     /// Benchmark the fluid step on 2D and 3D scenes of 1e4 and 1e5 particles, then the structural step.
     Bench {
@@ -73,15 +96,29 @@ enum Command {
     },
 }
 
+/// Command-line overrides of a case.
+#[derive(Default)]
+struct Overrides {
+    dp: Option<f64>,
+    end: Option<f64>,
+    checkpoint_every: Option<u64>,
+}
+
 /// Loads a case and applies command-line overrides (validated again).
-fn load(path: &Path, dp: Option<f64>, end: Option<f64>) -> Result<(Case, String), CaseError> {
-    let mut case = Case::load(path)?;
-    if dp.is_some() || end.is_some() {
-        if let Some(dp) = dp {
+fn load(path: &Path, o: &Overrides) -> Result<(Case, String), CaseError> {
+    overridden(Case::load(path)?, path, o)
+}
+
+fn overridden(mut case: Case, path: &Path, o: &Overrides) -> Result<(Case, String), CaseError> {
+    if o.dp.is_some() || o.end.is_some() || o.checkpoint_every.is_some() {
+        if let Some(dp) = o.dp {
             case.simulation.dp = Some(dp);
         }
-        if let Some(end) = end {
+        if let Some(end) = o.end {
             case.simulation.end_time = end;
+        }
+        if let Some(n) = o.checkpoint_every {
+            case.simulation.checkpoint_every_steps = Some(n);
         }
         let text = toml::to_string(&case).expect("a case serialises");
         case = Case::parse(&text, path).map_err(|mut e| {
@@ -187,12 +224,34 @@ fn run_case<const D: usize>(
     }
     let opts = RunOptions {
         quiet,
-        case_text: text,
-        case_path: path.to_owned(),
         threads,
         all_nodes,
+        interrupt: interrupt_flag(),
+        ..RunOptions::new(case, text, path)
     };
-    match run::run(&mut sim, out, &opts) {
+    report(run::run(&mut sim, out, &opts), &sim, out, quiet)
+}
+
+/// A flag that SIGINT (Ctrl-C) and SIGTERM set: the run writes a
+/// checkpoint and stops. A second signal ends the process at once.
+fn interrupt_flag() -> Arc<AtomicBool> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let flag = Arc::new(AtomicBool::new(false));
+    for sig in [SIGINT, SIGTERM] {
+        let _ = signal_hook::flag::register_conditional_shutdown(sig, 130, flag.clone());
+        let _ = signal_hook::flag::register(sig, flag.clone());
+    }
+    flag
+}
+
+/// The message and exit code of a run's end.
+fn report<const D: usize>(
+    res: std::io::Result<Outcome>,
+    sim: &Simulation<D>,
+    out: &Path,
+    quiet: bool,
+) -> ExitCode {
+    match res {
         Ok(Outcome::Finished) => {
             if !quiet {
                 eprintln!("finished: {} steps; results in {}", sim.step, out.display());
@@ -206,6 +265,15 @@ fn run_case<const D: usize>(
             );
             ExitCode::from(1)
         }
+        Ok(Outcome::Interrupted) => {
+            eprintln!(
+                "interrupted at step {} (t = {:.6} s): checkpoint written; continue with `mps-fem resume {}`",
+                sim.step,
+                sim.time,
+                out.display()
+            );
+            ExitCode::from(130)
+        }
         Err(e) => {
             eprintln!("error: {e}");
             ExitCode::from(1)
@@ -213,11 +281,139 @@ fn run_case<const D: usize>(
     }
 }
 
+/// The newest checkpoint of `dir` whose file is whole, with its bytes;
+/// damaged ones are skipped with a warning.
+fn newest_checkpoint(dir: &Path) -> Result<(PathBuf, Vec<u8>, checkpoint::Header), String> {
+    let all = checkpoint::list(dir);
+    for (_, path) in &all {
+        let res = std::fs::read(path)
+            .map_err(|e| e.to_string())
+            .and_then(|b| {
+                checkpoint::decode_header(&b)
+                    .map(|(h, _)| (b, h))
+                    .map_err(|e| e.0)
+            });
+        match res {
+            Ok((b, h)) => return Ok((path.clone(), b, h)),
+            Err(e) => eprintln!("warning: skipping {}: {e}", path.display()),
+        }
+    }
+    Err(format!(
+        "{}: {}; a run writes them every simulation.checkpoint_every_steps steps (run --checkpoint-every N) and every {} minutes",
+        checkpoint::folder(dir).display(),
+        if all.is_empty() { "no checkpoint" } else { "no whole checkpoint" },
+        run::DEFAULT_CHECKPOINT_MINUTES
+    ))
+}
+
+fn resume(dir: &Path, end: Option<f64>, threads: usize, quiet: bool) -> ExitCode {
+    let bad = |m: String| {
+        eprintln!("error: {m}");
+        ExitCode::from(2)
+    };
+    let case_file = dir.join("case.toml");
+    let text = match std::fs::read_to_string(&case_file) {
+        Ok(t) => t,
+        Err(e) => {
+            return bad(format!(
+                "{}: {e}: not a run folder (give the --out folder of `mps-fem run`)",
+                case_file.display()
+            ))
+        }
+    };
+    let (cp, bytes, header) = match newest_checkpoint(dir) {
+        Ok(v) => v,
+        Err(m) => return bad(m),
+    };
+    // Relative file references resolve against the case as first read.
+    let case_path = PathBuf::from(&header.case_path);
+    let case = match Case::parse(&text, &case_path).and_then(|c| {
+        overridden(
+            c,
+            &case_path,
+            &Overrides {
+                end,
+                ..Overrides::default()
+            },
+        )
+    }) {
+        Ok((c, _)) => c,
+        Err(e) => return bad(format!("{}: {e}", case_file.display())),
+    };
+    if checkpoint::case_fingerprint(&case) != header.case {
+        return bad(format!(
+            "{}: written by another case than {}: resume the run folder the checkpoint came from",
+            cp.display(),
+            case_file.display()
+        ));
+    }
+    if end.is_some_and(|t| t <= header.time) {
+        return bad(format!(
+            "--end {} is not after the checkpoint's time {} s ({})",
+            end.unwrap_or_default(),
+            header.time,
+            cp.display()
+        ));
+    }
+    let text = toml::to_string(&case).expect("a case serialises");
+    match case.simulation.dimension {
+        2 => resume_case::<2>(&case, text, dir, &cp, &bytes, &header, threads, quiet),
+        _ => resume_case::<3>(&case, text, dir, &cp, &bytes, &header, threads, quiet),
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn resume_case<const D: usize>(
+    case: &Case,
+    text: String,
+    dir: &Path,
+    cp: &Path,
+    bytes: &[u8],
+    header: &checkpoint::Header,
+    threads: usize,
+    quiet: bool,
+) -> ExitCode {
+    let case_path = PathBuf::from(&header.case_path);
+    let mut sim = match Simulation::<D>::from_case(case, &case_path) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    // The warnings of building the case were logged by the first run.
+    sim.coupling.warnings.clear();
+    if let Err(e) = checkpoint::restore(bytes, &mut sim) {
+        eprintln!("error: {}: {e}", cp.display());
+        return ExitCode::from(2);
+    }
+    if !quiet {
+        eprintln!(
+            "resuming {} from step {} (t = {:.6} s)",
+            dir.display(),
+            header.step,
+            header.time
+        );
+    }
+    let opts = RunOptions {
+        quiet,
+        threads,
+        all_nodes: header.all_nodes,
+        interrupt: interrupt_flag(),
+        ..RunOptions::new(case, text, &case_path)
+    };
+    report(run::resume(&mut sim, dir, &opts, header), &sim, dir, quiet)
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
         Command::Check { case, dp } => {
-            let res = load(&case, dp, None).and_then(|(c, _)| match c.simulation.dimension {
+            let o = Overrides {
+                dp,
+                ..Overrides::default()
+            };
+            let res = load(&case, &o).and_then(|(c, _)| match c.simulation.dimension {
                 2 => check::<2>(&c, &case),
                 _ => check::<3>(&c, &case),
             });
@@ -237,9 +433,15 @@ fn main() -> ExitCode {
             threads,
             quiet,
             all_nodes,
+            checkpoint_every,
         } => {
             let threads = set_threads(threads);
-            let (c, text) = match load(&case, dp, end) {
+            let o = Overrides {
+                dp,
+                end,
+                checkpoint_every,
+            };
+            let (c, text) = match load(&case, &o) {
                 Ok(v) => v,
                 Err(e) => {
                     eprintln!("error: {e}");
@@ -250,6 +452,15 @@ fn main() -> ExitCode {
                 2 => run_case::<2>(&c, &case, text, &out, quiet, threads, all_nodes),
                 _ => run_case::<3>(&c, &case, text, &out, quiet, threads, all_nodes),
             }
+        }
+        Command::Resume {
+            dir,
+            end,
+            threads,
+            quiet,
+        } => {
+            let threads = set_threads(threads);
+            resume(&dir, end, threads, quiet)
         }
         Command::Bench {
             large,

@@ -3,12 +3,16 @@
 //! `probes.csv`, `bodies.csv`, `nodes.csv` and `frames/`. Every file a reader may open mid-run is
 //! written whole (frames and summary by rename, CSV rows whole and flushed).
 
+use crate::case::Case;
+use crate::checkpoint;
 use crate::frame;
 use crate::progress::{hms, Progress};
 use crate::state::Simulation;
 use std::fs::{File, OpenOptions};
-use std::io::Write;
+use std::io::{Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::Instant;
 
 /// How the run ended.
@@ -17,6 +21,8 @@ pub enum Outcome {
     Finished,
     /// The physics stopped it (blow-up, particle out of the domain).
     Stopped(String),
+    /// SIGINT or SIGTERM: a checkpoint was written, then the run stopped.
+    Interrupted,
 }
 
 pub struct RunOptions {
@@ -28,6 +34,37 @@ pub struct RunOptions {
     /// Every node of every elastic body in nodes.csv (default: the case's
     /// `output_nodes`).
     pub all_nodes: bool,
+    /// [`checkpoint::case_fingerprint`] of the case.
+    pub case_fingerprint: u64,
+    /// A checkpoint every this many steps, and every this many minutes.
+    pub checkpoint_steps: Option<u64>,
+    pub checkpoint_minutes: f64,
+    /// Set (by a signal handler) to checkpoint and stop.
+    pub interrupt: Arc<AtomicBool>,
+}
+
+/// Wall minutes between checkpoints when the case does not say.
+pub const DEFAULT_CHECKPOINT_MINUTES: f64 = 30.0;
+
+impl RunOptions {
+    /// The options of a run of `case` (text as run, read from `case_path`).
+    pub fn new(case: &Case, case_text: String, case_path: &Path) -> RunOptions {
+        RunOptions {
+            quiet: false,
+            case_text,
+            // Absolute, so that a resume from elsewhere finds the case's files.
+            case_path: std::path::absolute(case_path).unwrap_or_else(|_| case_path.to_owned()),
+            threads: rayon::current_num_threads(),
+            all_nodes: false,
+            case_fingerprint: checkpoint::case_fingerprint(case),
+            checkpoint_steps: case.simulation.checkpoint_every_steps,
+            checkpoint_minutes: case
+                .simulation
+                .checkpoint_every_minutes
+                .unwrap_or(DEFAULT_CHECKPOINT_MINUTES),
+            interrupt: Arc::new(AtomicBool::new(false)),
+        }
+    }
 }
 
 /// The run folder's files.
@@ -251,22 +288,18 @@ fn write_bodies<const D: usize>(
     file.write_all(rows.as_bytes())
 }
 
-/// Runs `sim` to its end time in the (prepared) folder `dir`.
-pub fn run<const D: usize>(
+/// The CSV files of a run folder, in [`checkpoint::Header::csv_lengths`] order.
+const CSVS: [&str; 3] = ["probes.csv", "bodies.csv", "nodes.csv"];
+
+/// Opens the run folder's files for a new run: headers, and the rows and
+/// frame of t = 0.
+fn open_new<const D: usize>(
     sim: &mut Simulation<D>,
     dir: &Path,
     opts: &RunOptions,
-) -> std::io::Result<Outcome> {
-    let start = Instant::now();
-    frame::write_atomic(&dir.join("case.toml"), opts.case_text.as_bytes())
-        .map_err(|e| io_context(dir, e))?;
-    let log_path = dir.join("log.txt");
-    let log = OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&log_path)
-        .map_err(|e| io_context(&log_path, e))?;
-    let probes_path = dir.join("probes.csv");
+    log: File,
+) -> std::io::Result<RunFolder> {
+    let probes_path = dir.join(CSVS[0]);
     let mut probes = File::create(&probes_path).map_err(|e| io_context(&probes_path, e))?;
     let mut header = String::from("t");
     for name in sim.probe_names() {
@@ -274,16 +307,20 @@ pub fn run<const D: usize>(
         header.push_str(&name);
     }
     header.push('\n');
-    probes.write_all(header.as_bytes())?;
+    probes
+        .write_all(header.as_bytes())
+        .map_err(|e| io_context(&probes_path, e))?;
     let (bodies, nodes, node_rows) = if sim.bodies.is_empty() {
         (None, None, Vec::new())
     } else {
-        let bp = dir.join("bodies.csv");
+        let bp = dir.join(CSVS[1]);
         let mut b = File::create(&bp).map_err(|e| io_context(&bp, e))?;
-        b.write_all(bodies_header(D).as_bytes())?;
-        let np = dir.join("nodes.csv");
+        b.write_all(bodies_header(D).as_bytes())
+            .map_err(|e| io_context(&bp, e))?;
+        let np = dir.join(CSVS[2]);
         let mut n = File::create(&np).map_err(|e| io_context(&np, e))?;
-        n.write_all(nodes_header(D).as_bytes())?;
+        n.write_all(nodes_header(D).as_bytes())
+            .map_err(|e| io_context(&np, e))?;
         (Some(b), Some(n), node_rows(sim, opts.all_nodes))
     };
     let mut folder = RunFolder {
@@ -294,13 +331,183 @@ pub fn run<const D: usize>(
         nodes,
         node_rows,
     };
+    if let Some(m) = crate::coupling::boundary_map(&sim.bodies, D) {
+        let path = frame::boundary_map_path(dir);
+        frame::write_boundary_map(&path, &m).map_err(|e| io_context(&path, e))?;
+    }
+    write_probes(sim, &mut folder)?;
+    write_bodies(sim, &mut folder)?;
+    write_frame(sim, &mut folder)?;
+    Ok(folder)
+}
+
+/// Opens the run folder's files to continue from a checkpoint: the CSVs
+/// cut back to the rows written up to it, and the frames after it removed
+/// (they are written again).
+fn open_resumed<const D: usize>(
+    sim: &Simulation<D>,
+    dir: &Path,
+    opts: &RunOptions,
+    log: File,
+    lengths: [u64; 3],
+) -> std::io::Result<RunFolder> {
+    let mut files = Vec::new();
+    for (name, &len) in CSVS.iter().zip(&lengths) {
+        let path = dir.join(name);
+        let wanted = *name == CSVS[0] || !sim.bodies.is_empty();
+        if !wanted {
+            files.push(None);
+            continue;
+        }
+        let mut f = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open(&path)
+            .map_err(|e| io_context(&path, e))?;
+        let have = f.metadata().map_err(|e| io_context(&path, e))?.len();
+        if have < len {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                format!(
+                    "{}: {have} bytes, but the checkpoint was written after {len}: rows were lost \
+                     (the file was edited or the disk lost data); restore the file or start the run again",
+                    path.display()
+                ),
+            ));
+        }
+        f.set_len(len).map_err(|e| io_context(&path, e))?;
+        f.seek(SeekFrom::End(0)).map_err(|e| io_context(&path, e))?;
+        files.push(Some(f));
+    }
+    let frames = dir.join("frames");
+    if let Ok(rd) = std::fs::read_dir(&frames) {
+        for e in rd.filter_map(|e| e.ok()) {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let k = name
+                .strip_prefix("frame_")
+                .or_else(|| name.strip_prefix("structure_"))
+                .and_then(|r| r.split('.').next())
+                .and_then(|n| n.parse::<u64>().ok());
+            if k.is_some_and(|k| k >= sim.counters.next_frame) {
+                std::fs::remove_file(e.path()).map_err(|er| io_context(&e.path(), er))?;
+            }
+        }
+    }
+    let mut files = files.into_iter();
+    let probes = files.next().flatten().expect("probes.csv is opened");
+    Ok(RunFolder {
+        dir: dir.to_owned(),
+        log,
+        probes,
+        bodies: files.next().flatten(),
+        nodes: files.next().flatten(),
+        node_rows: node_rows(sim, opts.all_nodes),
+    })
+}
+
+/// Writes a checkpoint of `sim` after the outputs of its current step.
+fn write_checkpoint<const D: usize>(
+    sim: &mut Simulation<D>,
+    folder: &mut RunFolder,
+    opts: &RunOptions,
+    wall: f64,
+) -> std::io::Result<PathBuf> {
+    let mut lengths = [0u64; 3];
+    for (k, f) in [
+        Some(&folder.probes),
+        folder.bodies.as_ref(),
+        folder.nodes.as_ref(),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        if let Some(f) = f {
+            let path = folder.dir.join(CSVS[k]);
+            // The rows the checkpoint counts are on disk before it is.
+            f.sync_data().map_err(|e| io_context(&path, e))?;
+            lengths[k] = f.metadata().map_err(|e| io_context(&path, e))?.len();
+        }
+    }
+    let header = checkpoint::Header {
+        dimension: D as u64,
+        step: sim.step,
+        time: sim.time,
+        case: opts.case_fingerprint,
+        case_path: opts.case_path.display().to_string(),
+        csv_lengths: lengths,
+        all_nodes: opts.all_nodes,
+        wall_s: wall,
+    };
+    let bytes =
+        checkpoint::encode(&header, sim).map_err(|e| std::io::Error::other(e.to_string()))?;
+    let dir = checkpoint::folder(&folder.dir);
+    let path = checkpoint::save(&folder.dir, sim.step, &bytes).map_err(|e| io_context(&dir, e))?;
+    folder.log(&format!(
+        "checkpoint: step {} t = {:.6} s -> {}",
+        sim.step,
+        sim.time,
+        path.display()
+    ))?;
+    Ok(path)
+}
+
+/// Runs `sim` to its end time in the (prepared) folder `dir`.
+pub fn run<const D: usize>(
+    sim: &mut Simulation<D>,
+    dir: &Path,
+    opts: &RunOptions,
+) -> std::io::Result<Outcome> {
+    drive_run(sim, dir, opts, None)
+}
+
+/// Continues a run from a checkpoint already restored into `sim`
+/// (`header` is the checkpoint's).
+pub fn resume<const D: usize>(
+    sim: &mut Simulation<D>,
+    dir: &Path,
+    opts: &RunOptions,
+    header: &checkpoint::Header,
+) -> std::io::Result<Outcome> {
+    drive_run(sim, dir, opts, Some(header))
+}
+
+fn drive_run<const D: usize>(
+    sim: &mut Simulation<D>,
+    dir: &Path,
+    opts: &RunOptions,
+    from: Option<&checkpoint::Header>,
+) -> std::io::Result<Outcome> {
+    let start = Instant::now();
+    let wall0 = from.map_or(0.0, |h| h.wall_s);
+    let case_path = dir.join("case.toml");
+    frame::write_atomic(&case_path, opts.case_text.as_bytes())
+        .map_err(|e| io_context(&case_path, e))?;
+    let log_path = dir.join("log.txt");
+    let log = OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&log_path)
+        .map_err(|e| io_context(&log_path, e))?;
+    let mut folder = match from {
+        None => open_new(sim, dir, opts, log)?,
+        Some(h) => open_resumed(sim, dir, opts, log, h.csv_lengths)?,
+    };
     let [f, w, d] = sim.counts();
     let dp = match &sim.fluid {
         Some(fl) => format!("dp {} m", fl.params.l0),
         None => "no fluid".into(),
     };
+    let what = match from {
+        None => "case".to_string(),
+        Some(h) => {
+            format!(
+                "resumed at step {} t = {:.6} s (checkpoint of case",
+                h.step, h.time
+            ) + ")"
+        }
+    };
     folder.log(&format!(
-        "mps-fem {} case {} | {D}D | {dp} | particles fluid {f} wall {w} dummy {d} | bodies {} | dt {:e} s ({:?}) | threads {}",
+        "mps-fem {} {what} {} | {D}D | {dp} | particles fluid {f} wall {w} dummy {d} | bodies {} | dt {:e} s ({:?}) | threads {}",
         env!("CARGO_PKG_VERSION"),
         opts.case_path.display(),
         sim.bodies.len(),
@@ -308,23 +515,83 @@ pub fn run<const D: usize>(
         sim.control,
         opts.threads
     ))?;
-    if let Some(m) = crate::coupling::boundary_map(&sim.bodies, D) {
-        let path = frame::boundary_map_path(dir);
-        frame::write_boundary_map(&path, &m).map_err(|e| io_context(&path, e))?;
-    }
     let summary_path = dir.join("summary.json");
-    write_probes(sim, &mut folder)?;
-    write_bodies(sim, &mut folder)?;
-    write_frame(sim, &mut folder)?;
     frame::write_atomic(
         &summary_path,
-        summary_json(sim, "running", 0.0, opts).as_bytes(),
-    )?;
+        summary_json(sim, "running", wall0, opts).as_bytes(),
+    )
+    .map_err(|e| io_context(&summary_path, e))?;
+    let mut last: Option<PathBuf> = checkpoint::list(dir).first().map(|c| c.1.clone());
+    let res = step_loop(sim, &mut folder, opts, start, wall0, &mut last);
+    let outcome = match res {
+        Ok(o) => o,
+        Err(e) => {
+            // Disk full, folder read-only, ...: the checkpoints on disk
+            // were written whole (temporary name, rename) and stay.
+            let hint = match &last {
+                Some(p) => format!(
+                    "; the last checkpoint {} is intact: fix the cause and `mps-fem resume {}`",
+                    p.display(),
+                    dir.display()
+                ),
+                None => "; no checkpoint was written yet".into(),
+            };
+            let _ = folder.log(&format!("FAILED: {e}{hint}"));
+            let _ = frame::write_atomic(
+                &summary_path,
+                summary_json(
+                    sim,
+                    &format!("failed: {e}"),
+                    wall0 + start.elapsed().as_secs_f64(),
+                    opts,
+                )
+                .as_bytes(),
+            );
+            return Err(std::io::Error::new(e.kind(), format!("{e}{hint}")));
+        }
+    };
+    let wall = wall0 + start.elapsed().as_secs_f64();
+    let status = match &outcome {
+        Outcome::Finished => "finished".to_string(),
+        Outcome::Stopped(m) => format!("stopped: {m}"),
+        Outcome::Interrupted => "interrupted".to_string(),
+    };
+    folder.log(&format!(
+        "{status}: {} steps, {:.4} s simulated, wall {:.2} s",
+        sim.step, sim.time, wall
+    ))?;
+    frame::write_atomic(
+        &summary_path,
+        summary_json(sim, &status, wall, opts).as_bytes(),
+    )
+    .map_err(|e| io_context(&summary_path, e))?;
+    Ok(outcome)
+}
+
+/// Steps to the end time, writing the outputs and the checkpoints.
+fn step_loop<const D: usize>(
+    sim: &mut Simulation<D>,
+    folder: &mut RunFolder,
+    opts: &RunOptions,
+    start: Instant,
+    wall0: f64,
+    last: &mut Option<PathBuf>,
+) -> std::io::Result<Outcome> {
+    let summary_path = folder.dir.join("summary.json");
     let mut bar = Progress::new(opts.quiet, false);
     let tty = bar.is_tty();
     let mut warned_ppe = false;
+    let mut last_checkpoint = Instant::now();
     let outcome = loop {
+        let wall = || wall0 + start.elapsed().as_secs_f64();
+        if opts.interrupt.load(Ordering::Relaxed) {
+            bar.finish();
+            *last = Some(write_checkpoint(sim, folder, opts, wall())?);
+            break Outcome::Interrupted;
+        }
         if sim.finished() {
+            // A last checkpoint: `resume --end` can carry the run on.
+            *last = Some(write_checkpoint(sim, folder, opts, wall())?);
             break Outcome::Finished;
         }
         let rep = match sim.advance() {
@@ -346,12 +613,11 @@ pub fn run<const D: usize>(
             ))?;
         }
         if sim.step.is_multiple_of(sim.probe_every as u64) {
-            write_probes(sim, &mut folder)?;
-            write_bodies(sim, &mut folder)?;
+            write_probes(sim, folder)?;
+            write_bodies(sim, folder)?;
         }
         if sim.frame_due() || sim.finished() {
-            write_frame(sim, &mut folder)?;
-            let wall = start.elapsed().as_secs_f64();
+            write_frame(sim, folder)?;
             folder.log(&format!(
                 "t = {:.5} s step {} dt {:.3e} s frame {} | PPE {} it (mean {:.1}) | surface {} | max speed {:.3} m/s | wall {:.1} s",
                 sim.time,
@@ -362,24 +628,36 @@ pub fn run<const D: usize>(
                 sim.mean_ppe_iterations(),
                 rep.surface_particles,
                 rep.max_speed,
-                wall
+                wall()
             ))?;
             frame::write_atomic(
                 &summary_path,
-                summary_json(sim, "running", wall, opts).as_bytes(),
-            )?;
+                summary_json(sim, "running", wall(), opts).as_bytes(),
+            )
+            .map_err(|e| io_context(&summary_path, e))?;
             if !opts.quiet && !tty {
                 eprintln!(
                     "t = {:.4}/{:.4} s, step {}, wall {:.1} s",
-                    sim.time, sim.end_time, sim.step, wall
+                    sim.time,
+                    sim.end_time,
+                    sim.step,
+                    wall()
                 );
             }
         }
+        let by_steps = opts
+            .checkpoint_steps
+            .is_some_and(|n| sim.step.is_multiple_of(n));
+        let by_time = last_checkpoint.elapsed().as_secs_f64() >= 60.0 * opts.checkpoint_minutes;
+        if (by_steps || by_time) && !sim.finished() {
+            *last = Some(write_checkpoint(sim, folder, opts, wall())?);
+            last_checkpoint = Instant::now();
+        }
         if tty {
             bar.update(sim.time / sim.end_time, || {
-                let wall = start.elapsed().as_secs_f64();
-                let rate = sim.step as f64 / wall.max(1e-9);
-                let eta = (sim.end_time - sim.time) / sim.time.max(1e-12) * wall;
+                let w = start.elapsed().as_secs_f64();
+                let rate = sim.step as f64 / w.max(1e-9);
+                let eta = (sim.end_time - sim.time) / sim.time.max(1e-12) * w;
                 format!(
                     "t = {:.4}/{:.4} s  step {}  {:.1} steps/s  ETA {}",
                     sim.time,
@@ -392,26 +670,6 @@ pub fn run<const D: usize>(
         }
     };
     bar.finish();
-    folder.probes.flush()?;
-    if let Some(b) = &mut folder.bodies {
-        b.flush()?;
-    }
-    if let Some(n) = &mut folder.nodes {
-        n.flush()?;
-    }
-    let wall = start.elapsed().as_secs_f64();
-    let status = match &outcome {
-        Outcome::Finished => "finished".to_string(),
-        Outcome::Stopped(m) => format!("stopped: {m}"),
-    };
-    folder.log(&format!(
-        "{status}: {} steps, {:.4} s simulated, wall {:.2} s",
-        sim.step, sim.time, wall
-    ))?;
-    frame::write_atomic(
-        &summary_path,
-        summary_json(sim, &status, wall, opts).as_bytes(),
-    )?;
     Ok(outcome)
 }
 
