@@ -622,7 +622,8 @@ pub fn save(dir: &Path, step: u64, bytes: &[u8]) -> std::io::Result<PathBuf> {
     let d = folder(dir);
     std::fs::create_dir_all(&d)?;
     let path = d.join(file_name(step));
-    crate::frame::write_atomic(&path, bytes)?;
+    crate::frame::write_atomic(&path, bytes)
+        .map_err(|e| std::io::Error::new(e.kind(), format!("writing {}: {e}", path.display())))?;
     for (_, old) in list(dir).into_iter().skip(KEEP) {
         let _ = std::fs::remove_file(old);
     }

@@ -81,8 +81,9 @@ struct RunFolder {
 
 impl RunFolder {
     fn log(&mut self, line: &str) -> std::io::Result<()> {
-        writeln!(self.log, "{line}")?;
-        self.log.flush()
+        self.log
+            .write_all(format!("{line}\n").as_bytes())
+            .map_err(|e| io_context(&self.dir.join("log.txt"), e))
     }
 }
 
@@ -184,13 +185,6 @@ fn write_frame<const D: usize>(
         frame::write_structures(&path, &sf).map_err(|e| io_context(&path, e))?;
     }
     sim.counters.next_frame += 1;
-    if let Some(b) = &mut folder.bodies {
-        b.flush()?;
-    }
-    if let Some(n) = &mut folder.nodes {
-        n.flush()?;
-    }
-    folder.probes.flush()?;
     Ok(())
 }
 
@@ -207,8 +201,11 @@ fn write_probes<const D: usize>(
         row.push_str(&format!(",{v:.6e}"));
     }
     row.push('\n');
-    // One write per row: a reader never sees half a row.
-    folder.probes.write_all(row.as_bytes())
+    // One write per row, unbuffered: a reader never sees half a row.
+    folder
+        .probes
+        .write_all(row.as_bytes())
+        .map_err(|e| io_context(&folder.dir.join(CSVS[0]), e))
 }
 
 /// Header of bodies.csv (DESIGN.md, run-folder contract).
@@ -263,7 +260,8 @@ fn write_bodies<const D: usize>(
         }
         rows.push('\n');
     }
-    file.write_all(rows.as_bytes())?;
+    file.write_all(rows.as_bytes())
+        .map_err(|e| io_context(&folder.dir.join(CSVS[1]), e))?;
     let Some(file) = &mut folder.nodes else {
         return Ok(());
     };
@@ -286,6 +284,7 @@ fn write_bodies<const D: usize>(
         rows.push('\n');
     }
     file.write_all(rows.as_bytes())
+        .map_err(|e| io_context(&folder.dir.join(CSVS[2]), e))
 }
 
 /// The CSV files of a run folder, in [`checkpoint::Header::csv_lengths`] order.
@@ -440,8 +439,7 @@ fn write_checkpoint<const D: usize>(
     };
     let bytes =
         checkpoint::encode(&header, sim).map_err(|e| std::io::Error::other(e.to_string()))?;
-    let dir = checkpoint::folder(&folder.dir);
-    let path = checkpoint::save(&folder.dir, sim.step, &bytes).map_err(|e| io_context(&dir, e))?;
+    let path = checkpoint::save(&folder.dir, sim.step, &bytes)?;
     folder.log(&format!(
         "checkpoint: step {} t = {:.6} s -> {}",
         sim.step,
