@@ -268,6 +268,18 @@ fn a_damaged_newest_checkpoint_is_skipped_and_another_cases_is_refused() {
     let o = mps_fem(&["resume", a.to_str().unwrap(), "--end", "0.01"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(text(&o).contains("not after"), "{}", text(&o));
+    let case = repo().join("cases/hydrostatic-2d.toml");
+    let c = tmp.path().join("c");
+    let o = mps_fem(&[
+        "run",
+        case.to_str().unwrap(),
+        "--out",
+        c.to_str().unwrap(),
+        "--checkpoint-every",
+        "0",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("checkpoint_every_steps"), "{}", text(&o));
 }
 
 #[test]
