@@ -72,6 +72,9 @@ enum Command {
         /// No progress on stderr.
         #[arg(long, short)]
         quiet: bool,
+        /// A checkpoint every N steps from now on (overrides the case's).
+        #[arg(long, value_name = "N")]
+        checkpoint_every: Option<u64>,
     },
     /// Benchmark the fluid step on 2D and 3D scenes of 1e4 and 1e5 particles, then the structural step.
     Bench {
@@ -306,7 +309,8 @@ fn newest_checkpoint(dir: &Path) -> Result<(PathBuf, Vec<u8>, checkpoint::Header
     ))
 }
 
-fn resume(dir: &Path, end: Option<f64>, threads: usize, quiet: bool) -> ExitCode {
+fn resume(dir: &Path, o: &Overrides, threads: usize, quiet: bool) -> ExitCode {
+    let end = o.end;
     let bad = |m: String| {
         eprintln!("error: {m}");
         ExitCode::from(2)
@@ -458,9 +462,15 @@ fn main() -> ExitCode {
             end,
             threads,
             quiet,
+            checkpoint_every,
         } => {
             let threads = set_threads(threads);
-            resume(&dir, end, threads, quiet)
+            let o = Overrides {
+                end,
+                checkpoint_every,
+                ..Overrides::default()
+            };
+            resume(&dir, &o, threads, quiet)
         }
         Command::Bench {
             large,
