@@ -1,7 +1,9 @@
 //! The run driver: steps a simulation to its end time and keeps the run
 //! folder (DESIGN.md Section 1): `case.toml`, `log.txt`, `summary.json`,
-//! `probes.csv`, `bodies.csv`, `nodes.csv` and `frames/`. Every file a reader may open mid-run is
-//! written whole (frames and summary by rename, CSV rows whole and flushed).
+//! `probes.csv`, `bodies.csv`, `nodes.csv`, `frames/` and `checkpoints/`;
+//! continues a run from a checkpoint ([`resume`]). Every file a reader may
+//! open mid-run is written whole (frames, summary and checkpoints by
+//! rename, CSV rows whole and unbuffered).
 
 use crate::case::Case;
 use crate::checkpoint;
