@@ -373,8 +373,9 @@ fn a_write_failure_ends_the_run_clearly_and_keeps_the_last_checkpoint() {
 
 /// A full disk: a 1 MiB tmpfs (needs root; skipped where it cannot be
 /// mounted) fills with frames and checkpoints; the run ends with a clear
-/// message, the checkpoints on the disk are whole, and the folder moved
-/// to a bigger disk resumes to the straight run's results.
+/// message, the checkpoints on the disk are whole, a resume on the disk
+/// made read-only says so, and the folder moved to a bigger disk resumes
+/// to the straight run's results.
 #[test]
 fn a_full_disk_ends_the_run_clearly_and_keeps_the_last_checkpoint() {
     let tmp = tempfile::tempdir().unwrap();
@@ -445,6 +446,16 @@ fn a_full_disk_ends_the_run_clearly_and_keeps_the_last_checkpoint() {
         .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
         .collect();
     assert!(leftover.is_empty(), "no half-written temporary is left");
+    // The same disk read-only: resume says so and leaves the checkpoints.
+    let ro = Command::new("mount")
+        .args(["-o", "remount,ro", mnt.to_str().unwrap()])
+        .status()
+        .unwrap();
+    assert!(ro.success());
+    let o = mps_fem(&["resume", b.to_str().unwrap(), "--quiet"]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert!(text(&o).contains("Read-only file system"), "{}", text(&o));
+    assert_eq!(checkpoint::list(&b), cps);
     let moved = tmp.path().join("moved");
     copy_dir(&b, &moved);
     let o = mps_fem(&["resume", moved.to_str().unwrap(), "--quiet"]);
