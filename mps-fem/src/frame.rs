@@ -117,9 +117,19 @@ pub fn write_atomic_with<T>(
         f.sync_all()?;
         Ok(out)
     })();
-    match done {
-        Ok(out) => std::fs::rename(&tmp, path).map(|_| out),
+    match done.and_then(|out| std::fs::rename(&tmp, path).map(|_| out)) {
+        Ok(out) => {
+            // The rename itself reaches the disk with the folder (where
+            // supported).
+            if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+                if let Ok(d) = std::fs::File::open(dir) {
+                    let _ = d.sync_all();
+                }
+            }
+            Ok(out)
+        }
         Err(e) => {
+            // A full disk: the half-written temporary goes, the old file stays.
             let _ = std::fs::remove_file(&tmp);
             Err(e)
         }
