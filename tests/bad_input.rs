@@ -428,3 +428,62 @@ fn a_particle_set_boundary_that_cannot_be_used_is_refused() {
         "particle sets from mps-gen are 3D",
     );
 }
+
+#[test]
+fn a_case_beyond_the_machines_memory_is_refused_before_allocating() {
+    // dp = 1e-5 m puts about 2e9 particles in the 0.5 x 0.45 m tank
+    // (hundreds of GiB). Under a 4 GB address-space limit an attempt to
+    // build them would abort; the refusal comes first, with exit 2.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bad case.toml");
+    std::fs::write(&path, GOOD).unwrap();
+    for cmd in ["check", "run"] {
+        let out = Command::new("bash")
+            .arg("-c")
+            .arg(format!(
+                "ulimit -v 4000000; exec \"$0\" {cmd} \"$1\" --dp 0.00001 {}",
+                if cmd == "run" {
+                    "--out \"$2\" --quiet"
+                } else {
+                    ""
+                }
+            ))
+            .arg(env!("CARGO_BIN_EXE_mps-fem"))
+            .arg(&path)
+            .arg(dir.path().join("run"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{cmd}: {err}");
+        for part in [
+            "bad case.toml",
+            "simulation.dp",
+            "GiB",
+            "available",
+            "raise dp",
+        ] {
+            assert!(err.contains(part), "{cmd}: `{part}` missing from: {err}");
+        }
+    }
+}
+
+#[test]
+fn the_memory_bound_counts_the_particles_it_would_build() {
+    // The estimate from the boxes against the scene actually built: within
+    // 10 % (cells of dp in the fluid blocks, the tank shell open at the top).
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("case.toml");
+    std::fs::write(&path, GOOD).unwrap();
+    let case = mps_fem::case::Case::parse(GOOD, &path).unwrap();
+    let sim = mps_fem::state::Simulation::<2>::from_case(&case, &path).unwrap();
+    let built: usize = sim.counts().iter().sum();
+    let est = case.particle_estimate();
+    assert!(
+        (est - built as f64).abs() < 0.1 * built as f64,
+        "estimate {est} against {built} built"
+    );
+    // Refused only beyond what is available.
+    assert!(case.check_memory(&path, Some(1e12)).is_ok());
+    assert!(case.check_memory(&path, Some(1e3)).is_err());
+    assert!(case.check_memory(&path, None).is_ok());
+}

@@ -449,6 +449,67 @@ impl Case {
             .unwrap_or_else(|| self.min_layers())
     }
 
+    /// Particles the scene will hold, estimated from its boxes before
+    /// anything is built: the fluid blocks' cells of size dp and the tank's
+    /// wall + dummy shell (sides and bottom, open at the top; bodies'
+    /// boundaries left out).
+    pub fn particle_estimate(&self) -> f64 {
+        let dp = self.dp();
+        if dp <= 0.0 || !self.has_fluid() {
+            return 0.0;
+        }
+        let d = self.simulation.dimension;
+        let layers = self.layers() as f64;
+        // Cells along each axis, padded by `pad` layers (the top, the last
+        // axis, only below).
+        let cells = |min: &[f64], max: &[f64], pad: f64| -> f64 {
+            (0..d.min(min.len()).min(max.len()))
+                .map(|a| {
+                    let sides = if a + 1 == d { 1.0 } else { 2.0 };
+                    ((max[a] - min[a]) / dp + sides * pad).max(0.0)
+                })
+                .product()
+        };
+        let fluid: f64 = self
+            .fluid_blocks
+            .iter()
+            .map(|b| cells(&b.min, &b.max, 0.0))
+            .sum();
+        let shell = self.tank.as_ref().map_or(0.0, |t| {
+            cells(&t.min, &t.max, layers) - cells(&t.min, &t.max, 0.0)
+        });
+        fluid + shell
+    }
+
+    /// Refuses, before anything is allocated, a case whose estimated peak
+    /// memory exceeds what the machine has available (`available`, bytes;
+    /// `None`: not known, no check).
+    pub fn check_memory(&self, path: &Path, available: Option<f64>) -> Result<(), CaseError> {
+        let Some(avail) = available else {
+            return Ok(());
+        };
+        let n = self.particle_estimate();
+        let r = self.mps.re_density.max(self.re_laplacian());
+        let need = n * crate::state::bytes_per_particle(self.simulation.dimension, r);
+        if need > avail {
+            let gib = |b: f64| b / 1073741824.0;
+            return Err(CaseError {
+                file: path.to_owned(),
+                field: "simulation.dp".into(),
+                message: format!(
+                    "the run needs about {:.1} GiB (about {:.3e} particles at dp = {} m) but this \
+                     machine has {:.1} GiB available: raise dp (simulation.dp or --dp), shrink the \
+                     tank and fluid blocks, or run on a larger machine",
+                    gib(need),
+                    n,
+                    self.dp(),
+                    gib(avail)
+                ),
+            });
+        }
+        Ok(())
+    }
+
     /// The particle spacing (m); 0 in a structure-only case.
     pub fn dp(&self) -> f64 {
         self.simulation.dp.unwrap_or(0.0)

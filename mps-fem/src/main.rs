@@ -129,6 +129,7 @@ fn overridden(mut case: Case, path: &Path, o: &Overrides) -> Result<(Case, Strin
             e
         })?;
     }
+    case.check_memory(path, mps_fem::state::memory_available())?;
     let text = toml::to_string(&case).expect("a case serialises");
     Ok((case, text))
 }

@@ -558,13 +558,28 @@ impl<const D: usize> Simulation<D> {
         let n = fluid.particles.len();
         let l0 = fluid.params.l0;
         let r = fluid.ops.re.max(fluid.ops.re_lap) / l0;
-        let ball = if D == 2 {
-            std::f64::consts::PI * r * r
-        } else {
-            4.0 / 3.0 * std::f64::consts::PI * r * r * r
-        };
-        // Neighbour list (4 B) + PPE entry (12 B) per neighbour; arrays and scratch.
-        let per = ball * 16.0 + (2 * 8 * D + 18) as f64 * 2.0 + 80.0;
-        (n as f64 * per) as usize
+        (n as f64 * bytes_per_particle(D, r)) as usize
     }
+}
+
+/// Estimated peak bytes a particle costs in dimension `dim` with the
+/// largest interaction radius `r` (in particle spacings): its neighbour
+/// list (4 B) and PPE row entries (12 B) at the lattice neighbour count,
+/// its arrays and scratch.
+pub fn bytes_per_particle(dim: usize, r: f64) -> f64 {
+    let ball = if dim == 2 {
+        std::f64::consts::PI * r * r
+    } else {
+        4.0 / 3.0 * std::f64::consts::PI * r * r * r
+    };
+    ball * 16.0 + (2 * 8 * dim + 18) as f64 * 2.0 + 80.0
+}
+
+/// The memory this machine has free for a run (bytes): `MemAvailable` of
+/// /proc/meminfo; `None` where that cannot be read.
+pub fn memory_available() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024.0)
 }
