@@ -487,3 +487,58 @@ fn the_memory_bound_counts_the_particles_it_would_build() {
     assert!(case.check_memory(&path, Some(1e3)).is_err());
     assert!(case.check_memory(&path, None).is_ok());
 }
+
+/// The corpus `tests/bad-cases/*.toml`: typos, wrong types, missing
+/// fields, values out of range, files that do not exist or are not particle
+/// sets. Each file's first lines name the field and a piece of the fix its
+/// message must hold (`# field: ...`, `# hint: ...`); `check` and `run` both
+/// exit 2 with the file, the field and the hint, and nothing panics.
+#[test]
+fn every_case_of_the_bad_case_corpus_is_refused_clearly() {
+    let dir = common::repo().join("tests/bad-cases");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 30, "{} files", files.len());
+    let out_dir = tempfile::tempdir().unwrap();
+    for f in &files {
+        let text = std::fs::read_to_string(f).unwrap();
+        let tag = |k: &str| {
+            text.lines()
+                .find_map(|l| l.strip_prefix(&format!("# {k}: ")))
+                .unwrap_or_else(|| panic!("{}: no `# {k}:` line", f.display()))
+                .to_owned()
+        };
+        let (field, hint) = (tag("field"), tag("hint"));
+        let name = f.file_name().unwrap().to_string_lossy().into_owned();
+        for cmd in ["check", "run"] {
+            let mut c = Command::new(env!("CARGO_BIN_EXE_mps-fem"));
+            c.arg(cmd).arg(f);
+            let run_dir = out_dir.path().join(&name);
+            if cmd == "run" {
+                c.arg("--out").arg(&run_dir).arg("--quiet");
+            }
+            let out = c.output().unwrap();
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(2), "{name} {cmd}: {err}");
+            assert!(!err.contains("panicked"), "{name} {cmd}: {err}");
+            for part in [&name, &field, &hint] {
+                assert!(
+                    err.contains(part.as_str()),
+                    "{name} {cmd}: `{part}` missing: {err}"
+                );
+            }
+            assert!(
+                !run_dir.join("frames").exists(),
+                "{name}: a refused case ran"
+            );
+        }
+    }
+    println!(
+        "bad-case corpus: {} files refused by check and run",
+        files.len()
+    );
+}
