@@ -2,7 +2,9 @@
 //! and resumed is bit for bit the run that went straight through, the
 //! thread count does not change a bit, damaged or foreign checkpoints are
 //! skipped or refused, Ctrl-C checkpoints, and a full disk ends the run
-//! with its last checkpoint intact.
+//! with its last checkpoint intact. Numerical trouble (item 3) stops the
+//! run naming the particle, body or step, keeps the last good checkpoint,
+//! and with `simulation.retries` redoes the troubled steps with smaller dt.
 
 mod common;
 use common::*;
@@ -462,4 +464,184 @@ fn a_full_disk_ends_the_run_clearly_and_keeps_the_last_checkpoint() {
     assert!(o.status.success(), "{}", text(&o));
     let d = differences(&a, &moved);
     assert!(d.is_empty(), "{d:?}");
+}
+
+fn summary(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+/// A small dam break (cases/dam-break-2d.toml at dp = 0.0073, 800 fluid
+/// particles) forced to a fixed dt of 5e-3 s, a Courant number near 1.4
+/// at the bore's speed (check refuses it; `mps.courant_max` lets it run):
+/// near t = 0.145 s a particle is pushed out through the floor.
+fn rough_dam_break(dir: &Path, retries: u32) -> PathBuf {
+    write_case(dir, "cases/dam-break-2d.toml", "rough.toml", |c| {
+        let s = &mut c.simulation;
+        s.dp = Some(0.0073);
+        (s.dt, s.courant, s.dt_max) = (Some(0.005), None, None);
+        s.end_time = 0.3;
+        s.output_interval = 0.05;
+        s.checkpoint_every_steps = Some(10);
+        s.retries = retries;
+        c.mps.courant_max = 100.0;
+    })
+}
+
+#[test]
+fn numerical_trouble_stops_naming_particle_and_step_keeps_the_last_good_checkpoint_and_retries_on_resume(
+) {
+    let tmp = tempfile::tempdir().unwrap();
+    let case = rough_dam_break(tmp.path(), 0);
+    let run = tmp.path().join("run");
+    let o = mps_fem(&[
+        "run",
+        case.to_str().unwrap(),
+        "--out",
+        run.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    let st = status(&run);
+    // "stopped: step N at t = T s: particle I left the domain: position ..."
+    let step: u64 = st
+        .strip_prefix("stopped: step ")
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{st}"));
+    assert!(
+        st.contains("particle ") && st.contains("left the domain"),
+        "{st}"
+    );
+    // The newest checkpoint is the last good state, named with the way on.
+    let (last, path) = checkpoint::list(&run)[0].clone();
+    assert!(last < step, "checkpoint {last}, trouble at {step}");
+    assert!(
+        st.contains(&format!("The last good checkpoint is {}", path.display()))
+            && st.contains("add `retries = 3`"),
+        "{st}"
+    );
+    let bytes = std::fs::read(&path).unwrap();
+    assert_eq!(checkpoint::decode_header(&bytes).unwrap().0.step, last);
+    // Nothing of the troubled step was written: every frame is finite.
+    for f in frames(&run) {
+        assert!(f.pos.iter().flatten().all(|x| x.is_finite()));
+    }
+    // Allowing retries in the run's case and resuming goes through.
+    let rc = run.join("case.toml");
+    let mut c = Case::load(&rc).unwrap();
+    c.simulation.retries = 3;
+    std::fs::write(&rc, toml::to_string(&c).unwrap()).unwrap();
+    let o = mps_fem(&["resume", run.to_str().unwrap(), "--quiet"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let s = summary(&run);
+    assert_eq!(s["status"], "finished", "{s}");
+    assert!(s["retried_steps"].as_u64().unwrap() >= 1, "{s}");
+    let log = std::fs::read_to_string(run.join("log.txt")).unwrap();
+    assert!(
+        log.contains("trouble at step") && log.contains("retrying with dt/2"),
+        "{log}"
+    );
+    // The rewound windows left no duplicated or missing probe rows: one
+    // row a step, times strictly increasing, to the end time.
+    let (_, rows) = read_csv(&run.join("probes.csv"));
+    assert_eq!(rows.len() as u64, s["steps"].as_u64().unwrap() + 1);
+    assert!(rows.windows(2).all(|w| w[1][0] > w[0][0]));
+    assert!((rows.last().unwrap()[0] - 0.3).abs() < 1e-9);
+    let fr = frames(&run);
+    assert_eq!(fr.len(), 7, "a frame every 0.05 s to 0.3 s");
+}
+
+#[test]
+fn a_retry_allowance_changes_nothing_while_there_is_no_trouble() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = |n: &str| tmp.path().join(n);
+    for (name, retries) in [("plain", 0), ("allowed", 3)] {
+        let file = format!("{name}.toml");
+        let case = write_case(tmp.path(), "cases/hydrostatic-2d.toml", &file, |c| {
+            c.simulation.end_time = 0.05;
+            c.simulation.output_interval = 0.01;
+            c.simulation.retries = retries;
+        });
+        let o = mps_fem(&[
+            "run",
+            case.to_str().unwrap(),
+            "--out",
+            dir(name).to_str().unwrap(),
+            "--quiet",
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+    }
+    assert_eq!(summary(&dir("allowed"))["retried_steps"], 0);
+    let d = differences(&dir("plain"), &dir("allowed"));
+    assert!(d.is_empty(), "{d:?}");
+}
+
+#[test]
+fn a_pressure_solve_that_keeps_missing_stops_the_run_at_the_miss_limit() {
+    let tmp = tempfile::tempdir().unwrap();
+    for limit in [3, 0] {
+        let name = format!("limit{limit}.toml");
+        let case = write_case(tmp.path(), "cases/hydrostatic-2d.toml", &name, |c| {
+            c.simulation.end_time = 0.02;
+            c.mps.ppe_max_iterations = 1;
+            c.mps.ppe_tolerance = 1e-14;
+            c.mps.ppe_miss_limit = limit;
+        });
+        let run = tmp.path().join(format!("run{limit}"));
+        let o = mps_fem(&[
+            "run",
+            case.to_str().unwrap(),
+            "--out",
+            run.to_str().unwrap(),
+            "--quiet",
+        ]);
+        let s = summary(&run);
+        if limit == 0 {
+            // Told to go on: every step missed, counted, none stopped it.
+            assert!(o.status.success(), "{}", text(&o));
+            assert_eq!(s["ppe_unconverged_steps"], s["steps"], "{s}");
+        } else {
+            assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+            let st = s["status"].as_str().unwrap();
+            assert!(
+                st.starts_with("stopped: step 3 ")
+                    && st.contains("missed its tolerance on 3 steps in a row")
+                    && st.contains("mps.ppe_max_iterations"),
+                "{st}"
+            );
+        }
+    }
+}
+
+#[test]
+fn an_exploding_structure_stops_naming_the_body_and_node_before_it_is_written() {
+    let tmp = tempfile::tempdir().unwrap();
+    // The 1 m steel cantilever of cases/cantilever-tip-2d.toml from rest
+    // under a tip load of 1e8 N (a static deflection of 19 m).
+    let case = write_case(tmp.path(), "cases/cantilever-tip-2d.toml", "c.toml", |c| {
+        let b = &mut c.bodies[0];
+        b.initial = Default::default();
+        b.loads[0].force = Some(vec![0.0, -1e8]);
+    });
+    let run = tmp.path().join("run");
+    let o = mps_fem(&[
+        "run",
+        case.to_str().unwrap(),
+        "--out",
+        run.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    let st = status(&run);
+    assert!(
+        st.contains("body `cantilever`")
+            && st.contains("exploded")
+            && st.contains("node 20 moved")
+            && st.contains("twice the body's size 1.000e0 m"),
+        "{st}"
+    );
+    // What was written stays within the bound: the exploded step is not.
+    let tip = node_series(&run, "tip", 1);
+    assert!(!tip.is_empty());
+    assert!(tip.iter().all(|(_, u)| u.abs() <= 2.0), "{tip:?}");
 }

@@ -1,7 +1,8 @@
 //! The checkpoint reader on arbitrary bytes, restored into the small case
 //! `seeds/checkpoint-case.toml`. The input is the file without its checksum:
 //! the target appends the right one, so the fuzzer reaches the state's
-//! parser instead of stopping at the checksum.
+//! parser instead of stopping at the checksum. A state that restores is
+//! stepped once.
 #![no_main]
 use libfuzzer_sys::fuzz_target;
 use mps_fem::checkpoint;
@@ -22,5 +23,9 @@ fuzz_target!(|data: &[u8]| {
     let mut bytes = data.to_vec();
     bytes.extend_from_slice(&checkpoint::fnv1a(data).to_le_bytes());
     let mut sim = base().clone();
-    let _ = checkpoint::restore(&bytes, &mut sim);
+    // A checkpoint that restores must also step: whatever it holds ends
+    // in an error, never a panic.
+    if checkpoint::restore(&bytes, &mut sim).is_ok() {
+        let _ = sim.advance();
+    }
 });

@@ -218,6 +218,9 @@ pub struct Elastic {
     /// Rigid modes (full DOFs x modes) and M-weighted projector pieces, for
     /// the mean-axis constraint.
     mean_axis: Option<(DMatrix<f64>, DMatrix<f64>)>,
+    /// The body's largest extent (m): an elastic translation beyond twice
+    /// it (no bending of the body gets there) means the solution exploded.
+    pub size: f64,
 }
 
 /// Names of the rigid modes in the order [`rigid_modes`] makes them.
@@ -526,7 +529,16 @@ impl Elastic {
             let ginv = g.try_inverse().unwrap_or_else(|| DMatrix::identity(nm, nm));
             (phi.clone(), mphi * ginv.transpose())
         });
+        let size = (0..3)
+            .map(|a| {
+                let (lo, hi) = r0
+                    .iter()
+                    .fold((f64::MAX, f64::MIN), |(l, h), r| (l.min(r[a]), h.max(r[a])));
+                hi - lo
+            })
+            .fold(0.0, f64::max);
         Ok(Elastic {
+            size,
             model,
             constraints,
             free,
@@ -539,6 +551,22 @@ impl Elastic {
             newton_iterations: (0, 0),
             mean_axis,
         })
+    }
+
+    /// The node with the largest elastic translation component (from the
+    /// Newmark state: no allocation) and that component's size (m).
+    pub fn largest_translation(&self) -> (usize, f64) {
+        let per = self.model.dofs_per_node();
+        let dim = self.model.dim();
+        self.free
+            .iter()
+            .zip(&self.newmark.u)
+            .filter(|(d, _)| *d % per < dim)
+            .map(|(d, u)| (d / per, u.abs()))
+            .fold(
+                (0, 0.0),
+                |b, c| if c.1 > b.1 || c.1.is_nan() { c } else { b },
+            )
     }
 
     /// Kinetic and strain energy of the elastic field (J): 1/2 v'Mv and
@@ -1004,6 +1032,19 @@ impl Body {
                     body: self.name.clone(),
                     message: format!("structural step failed at t = {:.6} s: {er}", t + dt),
                 })?;
+            let (node, u) = e.largest_translation();
+            if u.is_nan() || u > 2.0 * e.size {
+                return Err(BodyError {
+                    body: self.name.clone(),
+                    message: format!(
+                        "the structure exploded at t = {:.6} s: node {node} moved {u:.3e} m \
+                         elastically, more than twice the body's size {:.3e} m; lower dt (or the \
+                         coupling's relaxation), or check its stiffness and constraints",
+                        t + dt,
+                        e.size
+                    ),
+                });
+            }
         }
         let finite = self.rigid.position.iter().all(|x| x.is_finite())
             && self.rigid.velocity.iter().all(|x| x.is_finite())

@@ -135,6 +135,16 @@ pub struct Simulation {
     /// A checkpoint every this many minutes of wall time (default 30).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub checkpoint_every_minutes: Option<f64>,
+    /// Numerical trouble in a step (NaN, a particle leaving the domain, a
+    /// PPE that keeps missing, an exploding structure) retries it from its
+    /// start as 2, 4, ... 2^retries shorter steps before the run stops;
+    /// 0 (default): stop at once.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub retries: u32,
+}
+
+fn is_zero(n: &u32) -> bool {
+    *n == 0
 }
 
 fn one() -> usize {
@@ -203,6 +213,11 @@ pub struct MpsSection {
     pub ppe_tolerance: f64,
     #[serde(default = "default_ppe_max_iterations")]
     pub ppe_max_iterations: usize,
+    /// Steps in a row whose PPE misses its tolerance within
+    /// `ppe_max_iterations` before that counts as numerical trouble
+    /// (stop, or retry with `simulation.retries`); 0: never.
+    #[serde(default = "default_ppe_miss_limit")]
+    pub ppe_miss_limit: u64,
     #[serde(default = "yes")]
     pub clamp_negative_pressure: bool,
     /// Pressure-gradient model: "minimum-symmetric" (default), "paper"
@@ -253,6 +268,9 @@ fn default_ppe_tolerance() -> f64 {
 fn default_ppe_max_iterations() -> usize {
     5000
 }
+fn default_ppe_miss_limit() -> u64 {
+    3
+}
 fn yes() -> bool {
     true
 }
@@ -272,6 +290,7 @@ impl Default for MpsSection {
             collision_coefficient: default_collision_coefficient(),
             ppe_tolerance: default_ppe_tolerance(),
             ppe_max_iterations: default_ppe_max_iterations(),
+            ppe_miss_limit: default_ppe_miss_limit(),
             clamp_negative_pressure: true,
             gradient: default_gradient(),
             ppe_solver: default_ppe_solver(),
@@ -598,6 +617,16 @@ impl Case {
                 m,
                 "minutes of wall time",
             )?;
+        }
+        if s.retries > 10 {
+            return Err(err(
+                "simulation.retries",
+                format!(
+                    "{} would split a step into 2^{} pieces: use at most 10 (3 is plenty; \
+                     a step that fails at dt/8 needs a smaller dt or a case fix)",
+                    s.retries, s.retries
+                ),
+            ));
         }
         if s.probe_every == 0 {
             return Err(err(

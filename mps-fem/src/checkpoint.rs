@@ -26,7 +26,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 const MAGIC: &[u8; 8] = b"MPSFEMCK";
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
 /// Checkpoints kept in a run folder (the newest ones).
 pub const KEEP: usize = 2;
 
@@ -274,11 +274,62 @@ fn visit_particles<const D: usize>(
     v.array("particle bodies", &mut p.body)
 }
 
+/// What the case fixes for each particle id: its kind, its dummy's wall
+/// reference and its body. A checkpoint must agree with it, or its ids
+/// would index past the arrays (a crafted or mismatched file).
+struct Identity {
+    by_id: Vec<(Kind, u32, u32)>,
+}
+
+impl Identity {
+    fn of<const D: usize>(p: &Particles<D>) -> Identity {
+        let mut by_id = vec![(Kind::Fluid, 0, 0); p.len()];
+        for k in 0..p.len() {
+            if let Some(e) = by_id.get_mut(p.id[k] as usize) {
+                *e = (p.kind[k], p.wall_ref[k], p.body[k]);
+            }
+        }
+        Identity { by_id }
+    }
+
+    /// Checks that the loaded ids are a permutation of the case's, each
+    /// with the case's kind, wall reference and body.
+    fn check<const D: usize>(&self, p: &Particles<D>) -> Result<(), CheckpointError> {
+        let mut seen = vec![false; self.by_id.len()];
+        for k in 0..p.len() {
+            let id = p.id[k] as usize;
+            let Some(&(kind, wall, body)) = self.by_id.get(id) else {
+                return err(format!(
+                    "particle {k} has id {id}, but the case has {} particles: the checkpoint is                      damaged or belongs to another case",
+                    self.by_id.len()
+                ));
+            };
+            if std::mem::replace(&mut seen[id], true) {
+                return err(format!(
+                    "particle id {id} appears twice: the checkpoint is damaged"
+                ));
+            }
+            if (p.kind[k], p.wall_ref[k], p.body[k]) != (kind, wall, body) {
+                return err(format!(
+                    "particle id {id} differs from the case's in its kind, dummy wall reference                      or body: the checkpoint belongs to another case"
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
 fn visit_fluid<const D: usize>(f: &mut Fluid<D>, v: &mut Pass) -> Result<(), CheckpointError> {
+    let case = matches!(v, Pass::Load { .. }).then(|| Identity::of(&f.particles));
     visit_particles(&mut f.particles, v)?;
+    if let Some(case) = case {
+        case.check(&f.particles)?;
+    }
     v.section("neighbour search")?;
     // The positions of the last neighbour search: the next step's
     // viscosity and collisions use that list, rebuilt from them on load.
+    let mut searched = f.has_list();
+    v.value("neighbour list built", &mut searched)?;
     let mut at = f.search_positions();
     v.array("positions at the last neighbour search", &mut at)?;
     let t = &mut f.times;
@@ -291,6 +342,12 @@ fn visit_fluid<const D: usize>(f: &mut Fluid<D>, v: &mut Pass) -> Result<(), Che
         v.value(name, x)?;
     }
     if let Pass::Load { .. } = v {
+        if !searched {
+            // Taken before the first step (a retry window's start): that
+            // step searches anyway.
+            f.invalidate();
+            return Ok(());
+        }
         f.restore_search(at).map_err(|e| {
             CheckpointError(format!(
                 "the neighbour search of the checkpoint cannot be rebuilt: {e}"
@@ -434,6 +491,8 @@ fn visit_counters(c: &mut Counters, v: &mut Pass) -> Result<(), CheckpointError>
     v.value("PPE solves", &mut c.ppe_solves)?;
     v.value("PPE iterations", &mut c.ppe_iterations)?;
     v.value("PPE misses", &mut c.ppe_unconverged)?;
+    v.value("PPE misses in a row", &mut c.ppe_misses_in_a_row)?;
+    v.value("retried steps", &mut c.retried_steps)?;
     v.value("collisions", &mut c.collisions)?;
     v.value("largest Courant number", &mut c.max_courant)
 }
@@ -513,6 +572,8 @@ pub fn case_fingerprint(case: &crate::case::Case) -> u64 {
     c.simulation.end_time = 0.0;
     c.simulation.checkpoint_every_steps = None;
     c.simulation.checkpoint_every_minutes = None;
+    // A policy for trouble that has not happened yet: `resume` may add it.
+    c.simulation.retries = 0;
     fnv1a(toml::to_string(&c).expect("a case serialises").as_bytes())
 }
 
@@ -672,5 +733,43 @@ mod tests {
         assert_eq!(decode_header(&bytes).unwrap().0, h);
         bytes[14] ^= 1;
         assert!(decode_header(&bytes).unwrap_err().0.contains("checksum"));
+    }
+
+    /// A checkpoint whose checksum is right but whose particle ids do not
+    /// fit the case (a crafted file; the fuzzer's first find panicked in
+    /// the neighbour search) is refused, and a sound one still restores.
+    #[test]
+    fn particle_ids_that_do_not_fit_the_case_are_refused() {
+        let path = Path::new("checkpoint-case.toml");
+        let case =
+            crate::case::Case::parse(include_str!("../../fuzz/seeds/checkpoint-case.toml"), path)
+                .unwrap();
+        let fresh = Simulation::<2>::from_case(&case, path).unwrap();
+        let h = Header {
+            dimension: 2,
+            ..Header::default()
+        };
+        let mut sim = fresh.clone();
+        sim.advance().unwrap();
+        let good = encode(&h, &mut sim.clone()).unwrap();
+        restore(&good, &mut fresh.clone()).unwrap();
+        let n = sim.fluid().particles.len() as u32;
+        let damage = |f: &dyn Fn(&mut Particles<2>)| {
+            let mut bad = sim.clone();
+            f(&mut bad.fluid_mut().particles);
+            let bytes = encode(&h, &mut bad).unwrap();
+            restore(&bytes, &mut fresh.clone()).unwrap_err().0
+        };
+        assert!(damage(&|p| p.id[3] = 4 * n).contains("has id"));
+        assert!(damage(&|p| p.id[3] = p.id[4]).contains("twice"));
+        let dummy = sim
+            .fluid()
+            .particles
+            .kind
+            .iter()
+            .position(|&k| k == Kind::Dummy)
+            .unwrap();
+        assert!(damage(&|p| p.wall_ref[dummy] ^= 1).contains("another case"));
+        assert!(damage(&|p| p.kind[dummy] = Kind::Fluid).contains("another case"));
     }
 }

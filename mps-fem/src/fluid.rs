@@ -94,6 +94,13 @@ pub enum StepError {
     NonFinitePosition { id: u32 },
     /// A structure's step failed (the message names the body).
     Structure(String),
+    /// The PPE missed its tolerance on `steps` steps in a row
+    /// (`mps.ppe_miss_limit`).
+    PpeMissed {
+        steps: u64,
+        iterations: usize,
+        residual: f64,
+    },
 }
 
 impl std::fmt::Display for StepError {
@@ -105,6 +112,16 @@ impl std::fmt::Display for StepError {
                  (the flow blew up, or the domain is too small: raise [domain] top_margin)"
             ),
             StepError::Structure(m) => write!(f, "{m}"),
+            StepError::PpeMissed {
+                steps,
+                iterations,
+                residual,
+            } => write!(
+                f,
+                "the pressure solve missed its tolerance on {steps} steps in a row (the last: \
+                 {iterations} iterations, relative residual {residual:.2e}); lower dt, raise \
+                 mps.ppe_max_iterations or mps.ppe_tolerance, or set mps.ppe_miss_limit = 0 to go on"
+            ),
             StepError::NonFinitePosition { id } => write!(
                 f,
                 "the position of particle {id} turned NaN or infinite; the time step is probably too large"
@@ -216,6 +233,11 @@ impl<const D: usize> Fluid<D> {
                 .position(|&i| i == id)
                 .expect("a particle id")
         }
+    }
+
+    /// Whether a neighbour list is built (false before the first step).
+    pub fn has_list(&self) -> bool {
+        self.have_list
     }
 
     /// Forces a neighbour search before the next step (after particles were

@@ -72,6 +72,7 @@ pub mod state;
 pub mod stl;
 pub mod surface;
 pub mod table;
+pub mod trouble;
 pub mod vector;
 pub mod voxel;
 pub mod vtk;

@@ -10,6 +10,7 @@ use crate::checkpoint;
 use crate::frame;
 use crate::progress::{hms, Progress};
 use crate::state::Simulation;
+use crate::trouble::{Retry, Verdict};
 use std::fs::{File, OpenOptions};
 use std::io::{Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
@@ -82,6 +83,54 @@ struct RunFolder {
 }
 
 impl RunFolder {
+    /// probes.csv, bodies.csv and nodes.csv, with their names.
+    fn csvs(&mut self) -> [(Option<&mut File>, &'static str); 3] {
+        [
+            (Some(&mut self.probes), CSVS[0]),
+            (self.bodies.as_mut(), CSVS[1]),
+            (self.nodes.as_mut(), CSVS[2]),
+        ]
+    }
+
+    fn sync_csvs(&mut self) -> std::io::Result<()> {
+        let dir = self.dir.clone();
+        for (f, name) in self.csvs() {
+            if let Some(f) = f {
+                f.sync_data().map_err(|e| io_context(&dir.join(name), e))?;
+            }
+        }
+        Ok(())
+    }
+
+    /// The CSVs' lengths in bytes (whole rows: each is written at once).
+    fn csv_lengths(&mut self) -> std::io::Result<[u64; 3]> {
+        let dir = self.dir.clone();
+        let mut out = [0u64; 3];
+        for (k, (f, name)) in self.csvs().into_iter().enumerate() {
+            if let Some(f) = f {
+                out[k] = f
+                    .metadata()
+                    .map_err(|e| io_context(&dir.join(name), e))?
+                    .len();
+            }
+        }
+        Ok(out)
+    }
+
+    /// Back to a retry window's start: the CSVs cut to their lengths then,
+    /// the frames from `next_frame` on removed.
+    fn rewind(&mut self, lengths: [u64; 3], next_frame: u64) -> std::io::Result<()> {
+        let dir = self.dir.clone();
+        for (k, (f, name)) in self.csvs().into_iter().enumerate() {
+            if let Some(f) = f {
+                let path = dir.join(name);
+                f.set_len(lengths[k]).map_err(|e| io_context(&path, e))?;
+                f.seek(SeekFrom::End(0)).map_err(|e| io_context(&path, e))?;
+            }
+        }
+        remove_frames_from(&dir, next_frame)
+    }
+
     fn log(&mut self, line: &str) -> std::io::Result<()> {
         self.log
             .write_all(format!("{line}\n").as_bytes())
@@ -136,6 +185,7 @@ fn summary_json<const D: usize>(
         "particles": { "fluid": f, "wall": w, "dummy": d, "total": f + w + d },
         "mean_ppe_iterations": sim.mean_ppe_iterations(),
         "ppe_unconverged_steps": sim.counters.ppe_unconverged,
+        "retried_steps": sim.counters.retried_steps,
         "frames": sim.counters.next_frame,
         "dimension": D,
         "dp": sim.fluid.as_ref().map(|f| f.params.l0),
@@ -342,6 +392,26 @@ fn open_new<const D: usize>(
     Ok(folder)
 }
 
+/// Removes the frames numbered `first` and later (written again after a
+/// resume or a retry).
+fn remove_frames_from(dir: &Path, first: u64) -> std::io::Result<()> {
+    let Ok(rd) = std::fs::read_dir(dir.join("frames")) else {
+        return Ok(());
+    };
+    for e in rd.filter_map(|e| e.ok()) {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let k = name
+            .strip_prefix("frame_")
+            .or_else(|| name.strip_prefix("structure_"))
+            .and_then(|r| r.split('.').next())
+            .and_then(|n| n.parse::<u64>().ok());
+        if k.is_some_and(|k| k >= first) {
+            std::fs::remove_file(e.path()).map_err(|er| io_context(&e.path(), er))?;
+        }
+    }
+    Ok(())
+}
+
 /// Opens the run folder's files to continue from a checkpoint: the CSVs
 /// cut back to the rows written up to it, and the frames after it removed
 /// (they are written again).
@@ -380,20 +450,7 @@ fn open_resumed<const D: usize>(
         f.seek(SeekFrom::End(0)).map_err(|e| io_context(&path, e))?;
         files.push(Some(f));
     }
-    let frames = dir.join("frames");
-    if let Ok(rd) = std::fs::read_dir(&frames) {
-        for e in rd.filter_map(|e| e.ok()) {
-            let name = e.file_name().to_string_lossy().into_owned();
-            let k = name
-                .strip_prefix("frame_")
-                .or_else(|| name.strip_prefix("structure_"))
-                .and_then(|r| r.split('.').next())
-                .and_then(|n| n.parse::<u64>().ok());
-            if k.is_some_and(|k| k >= sim.counters.next_frame) {
-                std::fs::remove_file(e.path()).map_err(|er| io_context(&e.path(), er))?;
-            }
-        }
-    }
+    remove_frames_from(dir, sim.counters.next_frame)?;
     let mut files = files.into_iter();
     let probes = files.next().flatten().expect("probes.csv is opened");
     Ok(RunFolder {
@@ -413,22 +470,9 @@ fn write_checkpoint<const D: usize>(
     opts: &RunOptions,
     wall: f64,
 ) -> std::io::Result<PathBuf> {
-    let mut lengths = [0u64; 3];
-    for (k, f) in [
-        Some(&folder.probes),
-        folder.bodies.as_ref(),
-        folder.nodes.as_ref(),
-    ]
-    .into_iter()
-    .enumerate()
-    {
-        if let Some(f) = f {
-            let path = folder.dir.join(CSVS[k]);
-            // The rows the checkpoint counts are on disk before it is.
-            f.sync_data().map_err(|e| io_context(&path, e))?;
-            lengths[k] = f.metadata().map_err(|e| io_context(&path, e))?.len();
-        }
-    }
+    // The rows the checkpoint counts are on disk before it is.
+    folder.sync_csvs()?;
+    let lengths = folder.csv_lengths()?;
     let header = checkpoint::Header {
         dimension: D as u64,
         step: sim.step,
@@ -568,6 +612,25 @@ fn drive_run<const D: usize>(
     Ok(outcome)
 }
 
+/// Where a stopped run can go on from, and how.
+fn last_good(folder: &RunFolder, last: &Option<PathBuf>, retries: u32) -> String {
+    let allow = if retries == 0 {
+        "add `retries = 3` to [simulation] in its case.toml and "
+    } else {
+        ""
+    };
+    match last {
+        Some(p) => format!(
+            "The last good checkpoint is {}: {allow}`mps-fem resume {}` goes on from it",
+            p.display(),
+            folder.dir.display()
+        ),
+        None => "No checkpoint was written before the trouble \
+                 (simulation.checkpoint_every_steps)"
+            .to_string(),
+    }
+}
+
 /// Steps to the end time, writing the outputs and the checkpoints.
 fn step_loop<const D: usize>(
     sim: &mut Simulation<D>,
@@ -582,6 +645,8 @@ fn step_loop<const D: usize>(
     let tty = bar.is_tty();
     let mut warned_ppe = false;
     let mut last_checkpoint = Instant::now();
+    let mut retry = Retry::default();
+    let mut window_lengths = [0u64; 3];
     let outcome = loop {
         let wall = || wall0 + start.elapsed().as_secs_f64();
         if opts.interrupt.load(Ordering::Relaxed) {
@@ -594,14 +659,25 @@ fn step_loop<const D: usize>(
             *last = Some(write_checkpoint(sim, folder, opts, wall())?);
             break Outcome::Finished;
         }
+        if retry.before_step(sim).map_err(std::io::Error::other)? {
+            window_lengths = folder.csv_lengths()?;
+        }
         let rep = match sim.advance() {
             Ok(r) => r,
-            Err(e) => {
-                let msg = format!("step {} at t = {:.6} s: {e}", sim.step + 1, sim.time);
-                folder.log(&format!("STOPPED: {msg}"))?;
-                break Outcome::Stopped(msg);
-            }
+            Err(e) => match retry.on_trouble(sim, &e) {
+                Verdict::Retry(line) => {
+                    folder.log(&line)?;
+                    folder.rewind(window_lengths, sim.counters.next_frame)?;
+                    continue;
+                }
+                Verdict::Stop(msg) => {
+                    let msg = format!("{msg}. {}", last_good(folder, last, sim.retries));
+                    folder.log(&format!("STOPPED: {msg}"))?;
+                    break Outcome::Stopped(msg);
+                }
+            },
         };
+        retry.after_step(sim);
         for w in std::mem::take(&mut sim.coupling.warnings) {
             folder.log(&w)?;
         }
@@ -649,7 +725,7 @@ fn step_loop<const D: usize>(
             .checkpoint_steps
             .is_some_and(|n| sim.step.is_multiple_of(n));
         let by_time = last_checkpoint.elapsed().as_secs_f64() >= 60.0 * opts.checkpoint_minutes;
-        if (by_steps || by_time) && !sim.finished() {
+        if (by_steps || by_time) && !sim.finished() && !retry.busy() {
             *last = Some(write_checkpoint(sim, folder, opts, wall())?);
             last_checkpoint = Instant::now();
         }

@@ -37,6 +37,10 @@ pub struct Counters {
     pub ppe_solves: u64,
     pub ppe_iterations: u64,
     pub ppe_unconverged: u64,
+    /// Steps in a row (up to the last) whose PPE missed its tolerance.
+    pub ppe_misses_in_a_row: u64,
+    /// Steps redone as shorter ones after numerical trouble.
+    pub retried_steps: u64,
     pub collisions: u64,
     pub max_courant: f64,
 }
@@ -63,6 +67,10 @@ pub struct Simulation<const D: usize> {
     pub coupling: Coupling,
     /// The piston wave maker, driving one of `bodies`.
     pub wave_maker: Option<WaveMaker>,
+    /// `mps.ppe_miss_limit`: PPE misses in a row that stop a step.
+    pub ppe_miss_limit: u64,
+    /// `simulation.retries`: halvings of a troubled step before a stop.
+    pub retries: u32,
 }
 
 fn coupling_gravity<const D: usize>(g: &Vector<D>) -> nalgebra::Vector3<f64> {
@@ -144,6 +152,8 @@ impl<const D: usize> Simulation<D> {
                 ..Coupling::new(cp)
             },
             wave_maker,
+            ppe_miss_limit: case.mps.ppe_miss_limit,
+            retries: s.retries,
         })
     }
 
@@ -288,6 +298,21 @@ impl<const D: usize> Simulation<D> {
                 surface_particles: 0,
             },
         };
+        if self.fluid.is_some() {
+            let c = &mut self.counters;
+            c.ppe_misses_in_a_row = if rep.ppe.converged {
+                0
+            } else {
+                c.ppe_misses_in_a_row + 1
+            };
+            if self.ppe_miss_limit > 0 && c.ppe_misses_in_a_row >= self.ppe_miss_limit {
+                return Err(StepError::PpeMissed {
+                    steps: c.ppe_misses_in_a_row,
+                    iterations: rep.ppe.iterations,
+                    residual: rep.ppe.relative_residual,
+                });
+            }
+        }
         if implicit {
             // Structures and fluid advanced together above.
         } else if self.fluid.is_some() && !self.bodies.is_empty() {
