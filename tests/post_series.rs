@@ -528,3 +528,45 @@ fn post_vtk_encodings_through_the_binary() {
     let o = post(&["vtk", run, "--ascii", "--encoding", "base64"]);
     assert_eq!(o.code, 2, "{}", o.stderr);
 }
+
+/// The bad-argument corpus of `post` (tests/bad-post-args.txt): each
+/// line's arguments, with {run} a short 2D fluid run, {srun} a
+/// structure-only run and {tmp} a scratch folder, exit with the line's
+/// code and a message holding its text, and none panics.
+#[test]
+fn every_line_of_the_bad_post_argument_corpus_is_refused_clearly() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    let srun = tmp.path().join("srun");
+    for (case, dir) in [("hydrostatic-2d", &run), ("cantilever-tip-2d", &srun)] {
+        let o = run_case(&repo().join(format!("cases/{case}.toml")), dir, |c| {
+            c.simulation.end_time = 4.0 * c.simulation.dt.unwrap();
+        });
+        assert!(matches!(o, Outcome::Finished));
+    }
+    let corpus = std::fs::read_to_string(repo().join("tests/bad-post-args.txt")).unwrap();
+    let mut n = 0;
+    for line in corpus
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+    {
+        let parts: Vec<&str> = line.splitn(3, " | ").collect();
+        assert_eq!(parts.len(), 3, "corpus line `{line}`");
+        let code: i32 = parts[0].parse().unwrap();
+        let args = parts[2]
+            .replace("{run}", run.to_str().unwrap())
+            .replace("{srun}", srun.to_str().unwrap())
+            .replace("{tmp}", tmp.path().to_str().unwrap());
+        let args: Vec<&str> = args.split_whitespace().collect();
+        let o = post(&args);
+        assert_eq!(o.code, code, "post {args:?}: {}", o.stderr);
+        assert!(o.stderr.contains(parts[1]), "post {args:?}: {}", o.stderr);
+        assert!(
+            !o.stderr.contains("panicked"),
+            "post {args:?}: {}",
+            o.stderr
+        );
+        n += 1;
+    }
+    assert!(n >= 20, "the corpus has {n} lines");
+}

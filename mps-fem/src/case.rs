@@ -622,8 +622,8 @@ impl Case {
             return Err(err(
                 "simulation.retries",
                 format!(
-                    "{} would split a step into 2^{} pieces: use at most 10 (3 is plenty; \
-                     a step that fails at dt/8 needs a smaller dt or a case fix)",
+                    "{} would retry down to dt/2^{}: use at most 10 (3 is plenty; \
+                     trouble that dt/8 does not cure needs a smaller dt or a case fix)",
                     s.retries, s.retries
                 ),
             ));
