@@ -542,3 +542,12 @@ fn every_case_of_the_bad_case_corpus_is_refused_clearly() {
         files.len()
     );
 }
+
+#[test]
+fn a_negative_hold_time_is_refused_naming_the_body() {
+    refused(
+        &water_3d(&format!("{BOX_3D}hold_until = -0.1")),
+        "bodies[0].hold_until",
+        "0 releases the body at once",
+    );
+}

@@ -932,6 +932,9 @@ pub struct Body {
     pub applied_moment: Vector3<f64>,
     /// The body's boundary particles in the fluid (coupled cases).
     pub boundary: Option<crate::coupling::Boundary>,
+    /// Steps ending at or before this time (s) leave the body where it is
+    /// (`hold_until` of the case).
+    pub hold_until: f64,
 }
 
 impl Body {
@@ -978,6 +981,11 @@ impl Body {
         dt: f64,
         external: (Vector3<f64>, Vector3<f64>),
     ) -> Result<(), BodyError> {
+        if t + dt <= self.hold_until * (1.0 + 1e-12) {
+            // Held: the loads are reported, nothing moves.
+            (self.applied_force, self.applied_moment) = self.resultant(&self.rigid, t, external).1;
+            return Ok(());
+        }
         let mut rigid = self.rigid.clone();
         let mut applied = None;
         rigid.step_with(dt, |r| {

@@ -71,6 +71,7 @@ pub mod sparse;
 pub mod state;
 pub mod stl;
 pub mod surface;
+pub mod sweep;
 pub mod table;
 pub mod vector;
 pub mod voxel;

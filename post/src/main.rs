@@ -6,7 +6,7 @@ use chart::{ColumnSpec, Legend, Mark, ReferenceSpec, Where};
 use clap::{Parser, Subcommand};
 use mps_fem::series::{self, PostError};
 use mps_fem::vtk::{self, Selection};
-use mps_fem::{deformation, gauges, motions, probes};
+use mps_fem::{deformation, gauges, motions, probes, sweep};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -181,6 +181,28 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Summary of a parameter sweep (Section 4.1: the floating box at five moduli): per run folder the body's Young's modulus, its largest Delta = delta_max / l, the largest pressure at each of its pressure probes, wall time and particles; and the maximum pressure along the body per run (Fig. 21).
+    #[command(after_help = SWEEP_HELP)]
+    Sweep {
+        /// Run folders of one case at different moduli.
+        #[arg(required = true)]
+        runs: Vec<PathBuf>,
+        /// The elastic body.
+        #[arg(long)]
+        body: String,
+        /// Output CSV (default: sweep.csv beside the first run folder).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+        /// The maximum pressure along the body, s_m then one column per run (default: pressure_profile.csv beside the output).
+        #[arg(long)]
+        profile: Option<PathBuf>,
+        /// A published ratio E_MPa=DELTA for the table's `paper` column; repeatable.
+        #[arg(long, value_parser = parse_paper)]
+        paper: Vec<(f64, f64)>,
+        /// No progress on stderr, no message.
+        #[arg(short, long)]
+        quiet: bool,
+    },
     /// Surge front of a dam-break run from its frames: RUN/front.csv (t, front_m, T, Z) and a chart of Z against T with references.
     #[command(after_help = FRONT_HELP)]
     Front {
@@ -237,6 +259,27 @@ const CHART_HELP: &str = "Examples:
 Units: a column named with its unit (`p (kPa)`, `time_s`, `pressure_1e7Pa`) is
 converted to SI; the run folder's own columns have the units of the run-folder
 contract (t s, probes Pa, ux/uy m, theta rad, fx N).";
+
+const SWEEP_HELP: &str =
+    "Columns of the CSV: E_MPa, Delta_max, delta_max_m, t_at_max_s, s_at_max_m,
+pmax_<probe>_Pa (largest over every step of probes.csv), wall_s, particles.
+Also writes RUN/deformation.csv per run; prints a Markdown table on stdout.
+
+Examples:
+  post sweep runs/box/E0.1MPa runs/box/E10MPa --body box --paper 0.1=0.035 --paper 10=0.001
+  post sweep runs/box/E* --body box -o runs/box/sweep.csv --profile runs/box/profile.csv";
+
+/// `E_MPa=DELTA`.
+fn parse_paper(s: &str) -> Result<(f64, f64), String> {
+    let bad = || format!("`{s}`: give E_MPa=DELTA, e.g. 0.1=0.035");
+    let (e, d) = s.split_once('=').ok_or_else(bad)?;
+    let e: f64 = e.trim().parse().map_err(|_| bad())?;
+    let d: f64 = d.trim().parse().map_err(|_| bad())?;
+    if !(e.is_finite() && e > 0.0 && d.is_finite()) {
+        return Err(bad());
+    }
+    Ok((e * 1e6, d))
+}
 
 const FRONT_HELP: &str = "Examples:
   post front runs/db2d --reference ../shared/reference/koshizuka_oka1996_front_pysph.csv
@@ -305,6 +348,14 @@ fn main() -> ExitCode {
             say(quiet, &format!("wrote {} ({} rows)", out.display(), rep.rows));
             Ok(())
         })),
+        Command::Sweep {
+            runs,
+            body,
+            output,
+            profile,
+            paper,
+            quiet,
+        } => finish(sweep_command(&runs, &body, output, profile, &paper, quiet)),
         Command::Motions {
             run,
             body,
@@ -600,6 +651,52 @@ fn vtk_command(
 }
 
 /// The output file: `-o`, or RUN/name.
+/// `post sweep`: summarise each run, write the CSVs, print the table.
+fn sweep_command(
+    runs: &[PathBuf],
+    body: &str,
+    output: Option<PathBuf>,
+    profile: Option<PathBuf>,
+    paper: &[(f64, f64)],
+    quiet: bool,
+) -> Result<(), PostError> {
+    let beside = runs[0]
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
+        .to_owned();
+    let out = output.unwrap_or_else(|| beside.join("sweep.csv"));
+    let prof = profile.unwrap_or_else(|| {
+        out.parent()
+            .unwrap_or(Path::new("."))
+            .join("pressure_profile.csv")
+    });
+    let mut rows = Vec::new();
+    for run in runs {
+        let row = sweep::summarise(run, body, quiet)?;
+        say(
+            quiet,
+            &format!(
+                "{}: E = {} MPa, Delta_max = {:.4e}",
+                run.display(),
+                row.youngs_modulus / 1e6,
+                row.peak.ratio
+            ),
+        );
+        rows.push(row);
+    }
+    let (header, lines) = sweep::table(&rows)?;
+    series::write_csv(&out, &header, &lines)?;
+    let (header, lines) = sweep::profile(&rows);
+    series::write_csv(&prof, &header, &lines)?;
+    print!("{}", sweep::markdown(&rows, paper));
+    say(
+        quiet,
+        &format!("wrote {} and {}", out.display(), prof.display()),
+    );
+    Ok(())
+}
+
 fn output_for(run: &Path, given: Option<PathBuf>, name: &str) -> Result<PathBuf, PostError> {
     series::output_path(run, given.as_deref(), name)
 }

@@ -196,6 +196,11 @@ pub struct BodySpec {
     /// The body feels the case's gravity.
     #[serde(default = "yes")]
     pub gravity: bool,
+    /// Held still (rigid frame and elastic field) until this time (s)
+    /// while the fluid's pressure builds up from zero, its fluid loads
+    /// measured and relaxed meanwhile: a start from equilibrium (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hold_until: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub beam: Option<BeamSpec>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -643,6 +648,16 @@ pub fn build_body(
             Some(e)
         }
     };
+    let hold_until = match spec.hold_until {
+        None => 0.0,
+        Some(t) if t.is_finite() && t >= 0.0 => t,
+        Some(t) => {
+            return Err(err(
+                "hold_until",
+                format!("must be a time >= 0 in seconds (got {t}); 0 releases the body at once"),
+            ))
+        }
+    };
     let mut output_nodes = Vec::new();
     for (name, n) in names_map {
         if let Some(e) = &elastic {
@@ -673,6 +688,7 @@ pub fn build_body(
         applied_force: Vector3::zeros(),
         applied_moment: Vector3::zeros(),
         boundary: None,
+        hold_until,
     })
 }
 
