@@ -5,26 +5,29 @@
 # against E with the paper's two ratios; the maximum bottom pressure along
 # the box per E, Fig. 21).
 #
-# Usage: bash cases/floating-box-3d.sh OUT [--dp DP] [--end T] [--threads N]
+# Usage: bash cases/floating-box-3d.sh OUT [--dp DP] [--end T] [--hold T] [--threads N]
 #   OUT          output folder (created; nothing is written into the repository):
 #                OUT/cases/E<E>MPa.toml (the case at each modulus), the run folders
 #                OUT/E<E>MPa, OUT/sweep.csv, OUT/sweep.md, OUT/pressure_profile.csv,
 #                OUT/delta.png, OUT/pressure_profile.png
 #   --dp DP      particle spacing (default the case's 0.008; the paper's is 0.002)
 #   --end T      end time (s, default the case's 2.0)
+#   --hold T     hold the box still until T (s, default the case's hold_until = 0.1; 0: free at once)
 #   --threads N  threads of mps-fem (default: all cores)
 # The binaries: $MPS_FEM_BIN, else $CARGO_TARGET_DIR/release, else target/release.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 repo="$(cd "$here/.." && pwd)"
-usage() { sed -n '8,16p' "$0" | sed 's/^# \{0,1\}//' >&2; }
+usage() { sed -n '8,17p' "$0" | sed 's/^# \{0,1\}//' >&2; }
 out=""
 over=()
 threads=()
+hold=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --dp) over+=(--dp "${2:?--dp needs a value}"); shift 2 ;;
     --end) over+=(--end "${2:?--end needs a time}"); shift 2 ;;
+    --hold) hold="${2:?--hold needs a time}"; shift 2 ;;
     --threads) threads=(--threads "${2:?--threads needs a number}"); shift 2 ;;
     -h|--help) usage; exit 0 ;;
     -*) echo "error: unknown option '$1'" >&2; usage; exit 2 ;;
@@ -52,6 +55,10 @@ for e in 0.1 0.5 1 5 10; do
   n=$(grep -c '^youngs_modulus = ' "$case_file")
   [ "$n" = 1 ] || { echo "error: $case_file: expected one youngs_modulus line, found $n" >&2; exit 1; }
   sed "s/^youngs_modulus = .*/youngs_modulus = ${e}e6/" "$case_file" >"$c"
+  if [ -n "$hold" ]; then
+    grep -q '^hold_until = ' "$c" || { echo "error: $case_file: no hold_until line for --hold" >&2; exit 1; }
+    sed -i "s/^hold_until = .*/hold_until = $hold/" "$c"
+  fi
   echo "== $name: mps-fem run $c --out $out/$name ${over[*]-}" >&2
   "$bin/mps-fem" run "$c" --out "$out/$name" ${over[@]+"${over[@]}"} ${threads[@]+"${threads[@]}"} --quiet
   runs+=("$out/$name")

@@ -68,10 +68,12 @@ fn the_floating_box_starts_at_equilibrium() {
 }
 
 /// The sweep script at a tiny resolution (dp 0.0128: the box 30 x 8 x 3
-/// particles; 0.25 s, so 0.15 s after the release): five run folders,
-/// sweep.csv with a row per modulus in order, the charts, and the softer
-/// box deforming more (under the same loads the deflection scales with
-/// 1/E once the stiffest have passed a quarter of their first period).
+/// particles; 0.12 s, released at once: `--hold 0`, so the box bends
+/// under its weight while the fluid's pressure builds up): five run
+/// folders, sweep.csv with a row per modulus in order, the charts, and the
+/// softer box deforming more (under the same loads the deflection scales
+/// with 1/E; the softest, E = 0.1 MPa, has passed about a fifth of its
+/// first period, 0.6 s, by 0.12 s, the others more).
 #[test]
 fn the_sweep_script_runs_end_to_end() {
     let out = tempfile::tempdir().unwrap();
@@ -79,21 +81,21 @@ fn the_sweep_script_runs_end_to_end() {
         .parent()
         .unwrap()
         .to_owned();
-    if !bin.join("post").exists() {
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let mut cmd = Command::new(cargo);
-        cmd.current_dir(repo()).args(["build", "-p", "post"]);
-        if !cfg!(debug_assertions) {
-            cmd.arg("--release");
-        }
-        assert!(cmd.status().unwrap().success(), "cargo build -p post");
+    // cargo test builds only mps-fem's binaries: post (built, or rebuilt
+    // when stale) beside them.
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let mut cmd = Command::new(cargo);
+    cmd.current_dir(repo()).args(["build", "-p", "post"]);
+    if !cfg!(debug_assertions) {
+        cmd.arg("--release");
     }
+    assert!(cmd.status().unwrap().success(), "cargo build -p post");
     let sweep = out.path().join("sweep");
     let t0 = std::time::Instant::now();
     let done = Command::new("bash")
         .arg(repo().join("cases/floating-box-3d.sh"))
         .arg(&sweep)
-        .args(["--dp", "0.0128", "--end", "0.25"])
+        .args(["--dp", "0.0128", "--end", "0.12", "--hold", "0"])
         .env("MPS_FEM_BIN", &bin)
         .output()
         .unwrap();
