@@ -1170,7 +1170,10 @@ mod tests {
             .zip(&b.newmark.u)
             .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
         assert!(scale > 1e-9, "the loads bend the box: {scale:e}");
-        assert!(diff <= 1e-9 * scale, "{diff:e} of {scale:e}");
+        // Newmark's mass product is in f32 blocks (block_sparse), the load
+        // of `Elastic::load` in f64: the paths differ by M's rounding,
+        // 2^-24 = 6e-8 relative (measured 1.8e-8).
+        assert!(diff <= 1e-7 * scale, "{diff:e} of {scale:e}");
         assert!(!a.m_free_fixed.is_empty(), "pinned ends fix some DOFs");
     }
 

@@ -36,6 +36,7 @@
 
 pub mod beam;
 pub mod bench;
+pub mod block_sparse;
 pub mod body;
 pub mod case;
 pub mod checkpoint;

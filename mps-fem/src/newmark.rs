@@ -7,6 +7,7 @@
 //! one back-substitution. The paper's solver, BiCGSTAB, stays available as a
 //! cross-check (`LinearSolver::Bicgstab`).
 
+use crate::block_sparse::BlockCsr;
 use crate::envelope::{EnvelopeCholesky, Precision};
 use crate::sparse::{bicgstab, Cholesky, Csr, FactorError};
 use serde::{Deserialize, Serialize};
@@ -223,6 +224,10 @@ pub struct Newmark {
     /// The last factor of a nonlinear step's effective tangent (its
     /// symbolic analysis is reused while the pattern stays).
     tangent_factor: Option<Cholesky>,
+    /// M (and K when beta != 0) in f32 3 x 3 blocks, for the step's
+    /// products when the factor is the f32 envelope (a solid's DOFs in
+    /// aligned node triples).
+    blocks: Option<BlockCsr>,
 }
 
 impl Newmark {
@@ -255,6 +260,7 @@ impl Newmark {
             last_iterations: 0,
             order: None,
             tangent_factor: None,
+            blocks: None,
         };
         s.set_dt(dt)?;
         Ok(s)
@@ -300,6 +306,18 @@ impl Newmark {
             }
             LinearSolver::Bicgstab => None,
         };
+        // The products in f32 blocks go with the f32 factor: both round
+        // the step's matrices by about 2^-24.
+        let single = matches!(self.factor, Some(Factor::Envelope(_)));
+        if !single {
+            self.blocks = None;
+        } else if self.blocks.is_none() {
+            self.blocks = if self.rayleigh.1 == 0.0 {
+                BlockCsr::new(&[&self.m])
+            } else {
+                BlockCsr::new(&[&self.m, &self.k])
+            };
+        }
         self.dt = dt;
         Ok(())
     }
@@ -336,60 +354,84 @@ impl Newmark {
     pub fn step_with_mass_load(&mut self, f: &[f64], g: &[f64]) -> Result<(), NewmarkError> {
         let n = self.n();
         let [a0, a1, a2, a3, a4, a5] = coefficients(self.params, self.dt);
-        // rhs = f + M (a0 u + a2 v + a3 a + g) + C (a1 u + a4 v + a5 a)
-        for i in 0..n {
-            self.tmp[i] = a0 * self.u[i] + a2 * self.v[i] + a3 * self.a[i];
-        }
-        if !g.is_empty() {
-            axpy(1.0, g, &mut self.tmp);
-        }
         let (alpha, beta) = self.rayleigh;
-        if beta == 0.0 && alpha != 0.0 {
-            // C = alpha M (Eq. 15): one mass product carries both terms.
-            for i in 0..n {
-                self.tmp[i] += alpha * (a1 * self.u[i] + a4 * self.v[i] + a5 * self.a[i]);
+        // rhs = f + M (a0 u + a2 v + a3 a + g) + C (a1 u + a4 v + a5 a),
+        // C = alpha M + beta K (Eq. 15): the alpha part joins the mass
+        // product, the beta part is a product with K.
+        let xc = |i: usize| a1 * self.u[i] + a4 * self.v[i] + a5 * self.a[i];
+        let mut xm = std::mem::take(&mut self.tmp);
+        for (i, x) in xm.iter_mut().enumerate() {
+            *x = a0 * self.u[i] + a2 * self.v[i] + a3 * self.a[i];
+            if !g.is_empty() {
+                *x += g[i];
+            }
+            if alpha != 0.0 && (beta == 0.0 || self.blocks.is_some()) {
+                *x += alpha * xc(i);
             }
         }
-        self.m.mul_vec(&self.tmp, &mut self.rhs);
-        axpy(1.0, f, &mut self.rhs);
-        if beta != 0.0 {
-            let mut w = vec![0.0; n];
-            for i in 0..n {
-                self.tmp[i] = a1 * self.u[i] + a4 * self.v[i] + a5 * self.a[i];
+        let mut rhs = std::mem::take(&mut self.rhs);
+        match &self.blocks {
+            Some(b) if beta != 0.0 => {
+                let z: Vec<f64> = (0..n).map(|i| beta * xc(i)).collect();
+                b.mul_add(&[&xm, &z], f, &mut rhs);
             }
-            self.c.mul_vec(&self.tmp, &mut w);
-            axpy(1.0, &w, &mut self.rhs);
-        }
-        let mut u_new = self.rhs.clone();
-        match &mut self.factor {
-            Some(fac) => {
-                fac.solve_in_place(&mut u_new);
-                self.last_iterations = 0;
-            }
+            Some(b) => b.mul_add(&[&xm], f, &mut rhs),
             None => {
-                u_new.copy_from_slice(&self.u);
-                let (it, ok) = bicgstab(&self.keff, &self.rhs, &mut u_new, 1e-12, 10 * n + 100);
-                self.last_iterations = it;
-                if !ok {
-                    return Err(NewmarkError::NotConverged { iterations: it });
+                self.m.mul_vec(&xm, &mut rhs);
+                axpy(1.0, f, &mut rhs);
+                if beta != 0.0 {
+                    let mut w = vec![0.0; n];
+                    let z: Vec<f64> = (0..n).map(xc).collect();
+                    self.c.mul_vec(&z, &mut w);
+                    axpy(1.0, &w, &mut rhs);
                 }
             }
         }
-        if u_new.iter().any(|x| !x.is_finite()) {
-            return Err(NewmarkError::NonFinite);
+        self.tmp = xm;
+        let solved = self.solve_effective(&mut rhs);
+        if let Err(e) = solved {
+            self.rhs = rhs;
+            return Err(e);
         }
+        let u_new = &rhs;
         let (g, dt) = (self.params.gamma, self.dt);
         for (((u, v), a), un) in self
             .u
             .iter_mut()
             .zip(&mut self.v)
             .zip(&mut self.a)
-            .zip(&u_new)
+            .zip(u_new)
         {
             let a_new = a0 * (un - *u) - a2 * *v - a3 * *a;
             *v += dt * ((1.0 - g) * *a + g * a_new);
             *a = a_new;
             *u = *un;
+        }
+        self.rhs = rhs;
+        Ok(())
+    }
+
+    /// Overwrites the right-hand side `b` with the solution of the
+    /// effective system (the factor, or BiCGSTAB from the last u).
+    fn solve_effective(&mut self, b: &mut [f64]) -> Result<(), NewmarkError> {
+        match &mut self.factor {
+            Some(fac) => {
+                fac.solve_in_place(b);
+                self.last_iterations = 0;
+            }
+            None => {
+                let rhs = b.to_vec();
+                b.copy_from_slice(&self.u);
+                let n = self.k.n;
+                let (it, ok) = bicgstab(&self.keff, &rhs, b, 1e-12, 10 * n + 100);
+                self.last_iterations = it;
+                if !ok {
+                    return Err(NewmarkError::NotConverged { iterations: it });
+                }
+            }
+        }
+        if b.iter().any(|x| !x.is_finite()) {
+            return Err(NewmarkError::NonFinite);
         }
         Ok(())
     }
