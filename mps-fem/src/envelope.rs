@@ -6,7 +6,9 @@
 //! storing each row of L from its first nonzero column on (the envelope)
 //! holds fewer entries than faer's supernodal factor (40 x 4 x 10 box:
 //! 1.21 M against 1.48 M) and every solve is a stream of contiguous dot
-//! products and axpys. The matrix is split by a separator S, the DOFs of
+//! products (forward) and axpys (backward, the same rows last first: the
+//! rows the forward pass left in cache are read again first, and the next
+//! step's forward pass starts where the backward one ended). The matrix is split by a separator S, the DOFs of
 //! the second half joined to the first: the first half A (in band order)
 //! and the second half B (in reverse band order) have no entries between
 //! them, so their forward and backward substitutions run at once on two
@@ -44,17 +46,13 @@ pub struct EnvelopeCholesky {
     /// `perm[k]`: the original row eliminated k-th.
     perm: Vec<usize>,
     rows: Vec<Row>,
-    /// The rows' entries, and the column envelopes of A and B.
+    /// The rows' entries.
     storage: Storage,
     /// The diagonal of L (f64 whatever the storage).
     diag: Vec<f64>,
     /// Rows `0..na` (A) and `na..na + nb` (B) are independent; the rest is S.
     na: usize,
     nb: usize,
-    /// Columns of L below the diagonal in A and B (`(offset, length)`,
-    /// rows i + 1 on, zeros where a row starts later): the backward pass
-    /// is then dot products too.
-    cols: Vec<(usize, usize)>,
     work: Vec<f64>,
 }
 
@@ -71,8 +69,8 @@ pub enum Precision {
 
 #[derive(Clone, Debug)]
 enum Storage {
-    Double(Vec<f64>, Vec<f64>),
-    Single(Vec<f32>, Vec<f32>),
+    Double(Vec<f64>),
+    Single(Vec<f32>),
 }
 
 /// The split of a band order: A the first half, S the DOFs of the second
@@ -99,31 +97,6 @@ fn split(a: &Csr, order: &[usize]) -> (Vec<usize>, usize, usize) {
     out.extend(b.into_iter().rev());
     out.extend(s);
     (out, half, nb)
-}
-
-/// The column envelopes of the single-range rows `0..nab`: column i holds
-/// L_ki for k = i + 1 ..= the last row whose range covers i.
-fn columns(rows: &[Row], val: &[f64], nab: usize) -> (Vec<(usize, usize)>, Vec<f64>) {
-    let mut last: Vec<usize> = (0..nab).collect();
-    for (k, r) in rows[..nab].iter().enumerate() {
-        for l in &mut last[r.segs[1].0..k] {
-            *l = (*l).max(k);
-        }
-    }
-    let mut cols = Vec::with_capacity(nab);
-    let mut offset = 0;
-    for (i, &l) in last.iter().enumerate() {
-        cols.push((offset, l - i));
-        offset += l - i;
-    }
-    let mut cval = vec![0.0; offset];
-    for (k, r) in rows[..nab].iter().enumerate() {
-        let s = r.segs[1].0;
-        for (j, &v) in (s..k).zip(&val[r.offset..r.offset + k - s]) {
-            cval[cols[j].0 + k - j - 1] = v;
-        }
-    }
-    (cols, cval)
 }
 
 impl EnvelopeCholesky {
@@ -240,7 +213,6 @@ impl EnvelopeCholesky {
                 }
             }
         }
-        let (cols, cval) = columns(&rows, &val, nab);
         let diag = rows
             .iter()
             .map(|r| {
@@ -249,11 +221,8 @@ impl EnvelopeCholesky {
             })
             .collect();
         let storage = match precision {
-            Precision::Double => Storage::Double(val, cval),
-            Precision::Single => Storage::Single(
-                val.iter().map(|&v| v as f32).collect(),
-                cval.iter().map(|&v| v as f32).collect(),
-            ),
+            Precision::Double => Storage::Double(val),
+            Precision::Single => Storage::Single(val.iter().map(|&v| v as f32).collect()),
         };
         Ok(EnvelopeCholesky {
             perm,
@@ -262,7 +231,6 @@ impl EnvelopeCholesky {
             diag,
             na,
             nb,
-            cols,
             work: vec![0.0; n],
         })
     }
@@ -270,8 +238,8 @@ impl EnvelopeCholesky {
     /// Stored entries of L.
     pub fn factor_len(&self) -> usize {
         match &self.storage {
-            Storage::Double(v, _) => v.len(),
-            Storage::Single(v, _) => v.len(),
+            Storage::Double(v) => v.len(),
+            Storage::Single(v) => v.len(),
         }
     }
 
@@ -294,14 +262,13 @@ impl EnvelopeCholesky {
         }
         let parts = Parts {
             rows: &self.rows,
-            cols: &self.cols,
             diag: &self.diag,
             na: self.na,
             nab: self.na + self.nb,
         };
         match &self.storage {
-            Storage::Double(v, c) => parts.solve(v, c, x),
-            Storage::Single(v, c) => parts.solve(v, c, x),
+            Storage::Double(v) => parts.solve(v, x),
+            Storage::Single(v) => parts.solve(v, x),
         }
         for (xk, &p) in x.iter().zip(&self.perm) {
             b[p] = *xk;
@@ -338,18 +305,28 @@ impl Entry for f32 {
     }
 }
 
-/// A contiguous dot product with eight accumulators in a fixed order.
+/// A contiguous dot product in a fixed order: sixteen accumulators (four
+/// groups of four lanes) over blocks of 16, then blocks of 4 into the first
+/// group, the groups and lanes summed pairwise, the last 0-3 terms one by
+/// one. Four independent chains of additions keep a core's adders busy on
+/// the substitutions' rows (about 190 entries each for the 40 x 4 x 10 box).
 fn dot_portable<T: Entry>(a: &[T], b: &[f64]) -> f64 {
-    let mut s = [0.0; 8];
-    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for k in 0..8 {
-            s[k] += x[k].into() * y[k];
+    let n = a.len().min(b.len());
+    let (m16, m4) = (n - n % 16, n - n % 4);
+    let mut s = [0.0; 16];
+    for k in (0..m16).step_by(16) {
+        for q in 0..16 {
+            s[q] += a[k + q].into() * b[k + q];
         }
     }
-    let mut t = ((s[0] + s[4]) + (s[1] + s[5])) + ((s[2] + s[6]) + (s[3] + s[7]));
-    for (x, y) in ra.iter().zip(rb) {
+    for k in (m16..m4).step_by(4) {
+        for l in 0..4 {
+            s[l] += a[k + l].into() * b[k + l];
+        }
+    }
+    let v: [f64; 4] = std::array::from_fn(|l| (s[l] + s[4 + l]) + (s[8 + l] + s[12 + l]));
+    let mut t = (v[0] + v[1]) + (v[2] + v[3]);
+    for (x, y) in a[m4..n].iter().zip(&b[m4..n]) {
         t += (*x).into() * y;
     }
     t
@@ -362,30 +339,39 @@ fn dot_portable<T: Entry>(a: &[T], b: &[f64]) -> f64 {
 fn dot_avx2<T: Entry>(a: &[T], b: &[f64]) -> f64 {
     use std::arch::x86_64::*;
     let n = a.len().min(b.len());
-    let m = n - n % 8;
+    let (m16, m4) = (n - n % 16, n - n % 4);
     let (pa, pb) = (a.as_ptr(), b.as_ptr());
-    let mut lo = _mm256_setzero_pd();
-    let mut hi = _mm256_setzero_pd();
+    let mut s = [_mm256_setzero_pd(); 4];
     let mut k = 0;
-    while k < m {
-        // SAFETY: k + 8 <= m <= both lengths.
+    while k < m16 {
+        for (q, sq) in s.iter_mut().enumerate() {
+            // SAFETY: k + 16 <= m16 <= both lengths.
+            unsafe {
+                let o = k + 4 * q;
+                *sq = _mm256_add_pd(
+                    *sq,
+                    _mm256_mul_pd(T::load4(pa.add(o)), _mm256_loadu_pd(pb.add(o))),
+                );
+            }
+        }
+        k += 16;
+    }
+    while k < m4 {
+        // SAFETY: k + 4 <= m4 <= both lengths.
         unsafe {
-            lo = _mm256_add_pd(
-                lo,
+            s[0] = _mm256_add_pd(
+                s[0],
                 _mm256_mul_pd(T::load4(pa.add(k)), _mm256_loadu_pd(pb.add(k))),
             );
-            hi = _mm256_add_pd(
-                hi,
-                _mm256_mul_pd(T::load4(pa.add(k + 4)), _mm256_loadu_pd(pb.add(k + 4))),
-            );
         }
-        k += 8;
+        k += 4;
     }
     let mut v = [0.0; 4];
+    let sum = _mm256_add_pd(_mm256_add_pd(s[0], s[1]), _mm256_add_pd(s[2], s[3]));
     // SAFETY: v holds four f64.
-    unsafe { _mm256_storeu_pd(v.as_mut_ptr(), _mm256_add_pd(lo, hi)) };
+    unsafe { _mm256_storeu_pd(v.as_mut_ptr(), sum) };
     let mut t = (v[0] + v[1]) + (v[2] + v[3]);
-    for (x, y) in a[m..n].iter().zip(&b[m..n]) {
+    for (x, y) in a[m4..n].iter().zip(&b[m4..n]) {
         t += (*x).into() * y;
     }
     t
@@ -404,7 +390,6 @@ fn dot<T: Entry>(a: &[T], b: &[f64]) -> f64 {
 /// The structure of the factor, borrowed for a solve.
 struct Parts<'a> {
     rows: &'a [Row],
-    cols: &'a [(usize, usize)],
     diag: &'a [f64],
     na: usize,
     nab: usize,
@@ -423,19 +408,22 @@ impl Parts<'_> {
         }
     }
 
-    /// Backward substitution (L^T) of single-range rows, last first, by the
-    /// column envelopes.
-    fn backward<T: Entry>(&self, range: (usize, usize), cval: &[T], x: &mut [f64]) {
+    /// Backward substitution (L^T) of single-range rows, last first: each
+    /// solved unknown is taken out of the rows above by an axpy along its
+    /// row of L.
+    fn backward<T: Entry>(&self, range: (usize, usize), val: &[T], x: &mut [f64]) {
         let base = range.0;
         for i in (range.0..range.1).rev() {
-            let (o, len) = self.cols[i];
+            let r = &self.rows[i];
+            let s = r.segs[1].0;
             let k = i - base;
-            let sum = dot(&cval[o..o + len], &x[k + 1..k + 1 + len]);
-            x[k] = (x[k] - sum) / self.diag[i];
+            let xi = x[k] / self.diag[i];
+            x[k] = xi;
+            sub_scaled(&val[r.offset..r.offset + i - s], xi, &mut x[s - base..k]);
         }
     }
 
-    fn solve<T: Entry>(&self, val: &[T], cval: &[T], x: &mut [f64]) {
+    fn solve<T: Entry>(&self, val: &[T], x: &mut [f64]) {
         let (na, nab, n) = (self.na, self.nab, x.len());
         {
             let (xa, rest) = x.split_at_mut(na);
@@ -459,17 +447,38 @@ impl Parts<'_> {
             x[i] = xi;
             for (s, e, o) in self.rows[i].segments() {
                 let hi = e.min(i);
-                for (y, l) in x[s..hi].iter_mut().zip(&val[o..o + hi - s]) {
-                    *y -= xi * (*l).into();
-                }
+                sub_scaled(&val[o..o + hi - s], xi, &mut x[s..hi]);
             }
         }
         let (xa, rest) = x.split_at_mut(na);
         let xb = &mut rest[..nab - na];
         rayon::join(
-            || self.backward((0, na), cval, xa),
-            || self.backward((na, nab), cval, xb),
+            || self.backward((0, na), val, xa),
+            || self.backward((na, nab), val, xb),
         );
+    }
+}
+
+/// y -= s a, entry by entry (no FMA: the same bits with or without AVX2).
+fn sub_scaled<T: Entry>(a: &[T], s: f64, y: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        return unsafe { sub_scaled_avx2(a, s, y) };
+    }
+    sub_scaled_portable(a, s, y)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn sub_scaled_avx2<T: Entry>(a: &[T], s: f64, y: &mut [f64]) {
+    sub_scaled_portable(a, s, y)
+}
+
+#[inline(always)]
+fn sub_scaled_portable<T: Entry>(a: &[T], s: f64, y: &mut [f64]) {
+    for (yi, ai) in y.iter_mut().zip(a) {
+        *yi -= s * (*ai).into();
     }
 }
 
@@ -582,7 +591,7 @@ mod tests {
         let a: Vec<f64> = (0..203).map(|i| (i as f64 * 0.37).sin() * 1e3).collect();
         let a32: Vec<f32> = a.iter().map(|&v| v as f32).collect();
         let b: Vec<f64> = (0..203).map(|i| (i as f64 * 1.3).cos() / 7.0).collect();
-        for n in [0, 1, 7, 8, 9, 16, 31, 64, 203] {
+        for n in [0, 1, 3, 4, 5, 7, 8, 9, 15, 16, 17, 20, 31, 64, 203] {
             assert_eq!(
                 dot(&a[..n], &b[..n]).to_bits(),
                 dot_portable(&a[..n], &b[..n]).to_bits()
