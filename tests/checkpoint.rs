@@ -466,6 +466,17 @@ fn a_full_disk_ends_the_run_clearly_and_keeps_the_last_checkpoint() {
     assert!(d.is_empty(), "{d:?}");
 }
 
+/// `mps-fem run CASE --out RUN --quiet`.
+fn run_quiet(case: &Path, run: &Path) -> Output {
+    mps_fem(&[
+        "run",
+        case.to_str().unwrap(),
+        "--out",
+        run.to_str().unwrap(),
+        "--quiet",
+    ])
+}
+
 fn summary(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
 }
@@ -493,13 +504,7 @@ fn numerical_trouble_stops_naming_particle_and_step_keeps_the_last_good_checkpoi
     let tmp = tempfile::tempdir().unwrap();
     let case = rough_dam_break(tmp.path(), 0);
     let run = tmp.path().join("run");
-    let o = mps_fem(&[
-        "run",
-        case.to_str().unwrap(),
-        "--out",
-        run.to_str().unwrap(),
-        "--quiet",
-    ]);
+    let o = run_quiet(&case, &run);
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     let st = status(&run);
     // "stopped: step N at t = T s: particle I left the domain: position ..."
@@ -562,13 +567,7 @@ fn a_retry_allowance_changes_nothing_while_there_is_no_trouble() {
             c.simulation.output_interval = 0.01;
             c.simulation.retries = retries;
         });
-        let o = mps_fem(&[
-            "run",
-            case.to_str().unwrap(),
-            "--out",
-            dir(name).to_str().unwrap(),
-            "--quiet",
-        ]);
+        let o = run_quiet(&case, &dir(name));
         assert!(o.status.success(), "{}", text(&o));
     }
     assert_eq!(summary(&dir("allowed"))["retried_steps"], 0);
@@ -588,13 +587,7 @@ fn a_pressure_solve_that_keeps_missing_stops_the_run_at_the_miss_limit() {
             c.mps.ppe_miss_limit = limit;
         });
         let run = tmp.path().join(format!("run{limit}"));
-        let o = mps_fem(&[
-            "run",
-            case.to_str().unwrap(),
-            "--out",
-            run.to_str().unwrap(),
-            "--quiet",
-        ]);
+        let o = run_quiet(&case, &run);
         let s = summary(&run);
         if limit == 0 {
             // Told to go on: every step missed, counted, none stopped it.
@@ -624,13 +617,7 @@ fn an_exploding_structure_stops_naming_the_body_and_node_before_it_is_written() 
         b.loads[0].force = Some(vec![0.0, -1e8]);
     });
     let run = tmp.path().join("run");
-    let o = mps_fem(&[
-        "run",
-        case.to_str().unwrap(),
-        "--out",
-        run.to_str().unwrap(),
-        "--quiet",
-    ]);
+    let o = run_quiet(&case, &run);
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     let st = status(&run);
     assert!(

@@ -196,3 +196,39 @@ pub fn node_rows(dir: &Path, body: &str, node: &str) -> Vec<[f64; 4]> {
         })
         .collect()
 }
+
+/// Runs a repository shell script (`cases/...`) with `args` and the
+/// tools of `bin` (`MPS_FEM_BIN`); asserts it succeeds and returns its
+/// standard output.
+pub fn run_script(script: &str, args: &[&std::ffi::OsStr], bin: &Path) -> String {
+    let done = std::process::Command::new("bash")
+        .arg(repo().join(script))
+        .args(args)
+        .env("MPS_FEM_BIN", bin)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&done.stdout).into_owned();
+    assert!(
+        done.status.success(),
+        "{script} failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&done.stderr)
+    );
+    stdout
+}
+
+/// The folder of this profile's binaries, with mps-gen, beam-props and
+/// post built (or rebuilt, when stale) beside mps-fem: cargo builds only
+/// the binaries of a test's own package. `mps_fem` is the test's
+/// `env!("CARGO_BIN_EXE_mps-fem")`.
+pub fn tool_binaries(mps_fem: &str) -> PathBuf {
+    let dir = Path::new(mps_fem).parent().unwrap().to_owned();
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let mut cmd = std::process::Command::new(cargo);
+    cmd.current_dir(repo())
+        .args(["build", "-p", "mps-gen", "-p", "beam-props", "-p", "post"]);
+    if !cfg!(debug_assertions) {
+        cmd.arg("--release");
+    }
+    assert!(cmd.status().unwrap().success(), "cargo build of the tools");
+    dir
+}

@@ -4,10 +4,8 @@
 
 mod common;
 
-use common::{body_rows, read_csv, repo, run_case};
+use common::{body_rows, read_csv, repo, run_case, run_script, tool_binaries};
 use mps_fem::run::Outcome;
-use std::path::{Path, PathBuf};
-use std::process::Command;
 
 /// The box's height (m) and its cg at t = 0 (the case's geometry).
 const H: f64 = 0.0384;
@@ -77,34 +75,13 @@ fn the_floating_box_starts_at_equilibrium() {
 #[test]
 fn the_sweep_script_runs_end_to_end() {
     let out = tempfile::tempdir().unwrap();
-    let bin: PathBuf = Path::new(env!("CARGO_BIN_EXE_mps-fem"))
-        .parent()
-        .unwrap()
-        .to_owned();
-    // cargo test builds only mps-fem's binaries: post (built, or rebuilt
-    // when stale) beside them.
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let mut cmd = Command::new(cargo);
-    cmd.current_dir(repo()).args(["build", "-p", "post"]);
-    if !cfg!(debug_assertions) {
-        cmd.arg("--release");
-    }
-    assert!(cmd.status().unwrap().success(), "cargo build -p post");
+    let bin = tool_binaries(env!("CARGO_BIN_EXE_mps-fem"));
     let sweep = out.path().join("sweep");
     let t0 = std::time::Instant::now();
-    let done = Command::new("bash")
-        .arg(repo().join("cases/floating-box-3d.sh"))
-        .arg(&sweep)
-        .args(["--dp", "0.0128", "--end", "0.12", "--hold", "0"])
-        .env("MPS_FEM_BIN", &bin)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&done.stdout);
-    assert!(
-        done.status.success(),
-        "the sweep failed:\n{stdout}\n{}",
-        String::from_utf8_lossy(&done.stderr)
-    );
+    let args = ["--dp", "0.0128", "--end", "0.12", "--hold", "0"];
+    let mut a = vec![sweep.as_os_str()];
+    a.extend(args.iter().map(std::ffi::OsStr::new));
+    let stdout = run_script("cases/floating-box-3d.sh", &a, &bin);
     println!("wall {:.1} s\n{stdout}", t0.elapsed().as_secs_f64());
     let (names, rows) = read_csv(&sweep.join("sweep.csv"));
     assert_eq!(&names[..2], ["E_MPa", "Delta_max"]);

@@ -5,33 +5,9 @@
 
 mod common;
 
-use common::{read_csv, repo};
+use common::{read_csv, run_script, tool_binaries};
 use mps_fem::particle_set::ParticleSet;
-use std::path::{Path, PathBuf};
-use std::process::Command;
-
-/// The folder of this profile's binaries, with mps-gen, beam-props and
-/// post built there too (cargo builds only mps-fem's for this test).
-fn binaries() -> PathBuf {
-    let dir = Path::new(env!("CARGO_BIN_EXE_mps-fem"))
-        .parent()
-        .unwrap()
-        .to_owned();
-    if ["mps-gen", "beam-props", "post"]
-        .iter()
-        .any(|b| !dir.join(b).exists())
-    {
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let mut cmd = Command::new(cargo);
-        cmd.current_dir(repo())
-            .args(["build", "-p", "mps-gen", "-p", "beam-props", "-p", "post"]);
-        if !cfg!(debug_assertions) {
-            cmd.arg("--release");
-        }
-        assert!(cmd.status().unwrap().success(), "cargo build of the tools");
-    }
-    dir
-}
+use std::path::Path;
 
 /// A value of a `# ... key = value unit, ...` header line of a beam table.
 fn header_value(text: &str, key: &str) -> f64 {
@@ -130,22 +106,15 @@ fn check_pvd(run: &Path, name: &str, frames: usize, points: Option<usize>) {
 
 #[test]
 fn run_sh_pipes_mps_gen_beam_props_mps_fem_and_post_consistently() {
-    let bin = binaries();
+    let bin = tool_binaries(env!("CARGO_BIN_EXE_mps-fem"));
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("kvlcc2");
-    let done = Command::new("bash")
-        .arg(repo().join("cases/kvlcc2-solitary/run.sh"))
-        .args(["--quick", "--threads", "2", "--out"])
-        .arg(&out)
-        .env("MPS_FEM_BIN", &bin)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&done.stdout);
-    assert!(
-        done.status.success(),
-        "run.sh --quick failed:\n{stdout}\n{}",
-        String::from_utf8_lossy(&done.stderr)
-    );
+    let mut args: Vec<&std::ffi::OsStr> = ["--quick", "--threads", "2", "--out"]
+        .iter()
+        .map(std::ffi::OsStr::new)
+        .collect();
+    args.push(out.as_os_str());
+    let stdout = run_script("cases/kvlcc2-solitary/run.sh", &args, &bin);
     // The closing lines name the ParaView files.
     for pvd in ["fluid.pvd", "structure.pvd"] {
         assert!(stdout.contains(&format!(
