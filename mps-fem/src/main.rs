@@ -40,21 +40,11 @@ enum Command {
         /// Override simulation.dp (m).
         #[arg(long)]
         dp: Option<f64>,
-        /// Override simulation.end_time (s).
-        #[arg(long)]
-        end: Option<f64>,
-        /// Worker threads (default: all cores).
-        #[arg(long)]
-        threads: Option<usize>,
-        /// No progress on stderr.
-        #[arg(long, short)]
-        quiet: bool,
+        #[command(flatten)]
+        going: Going,
         /// Every node of every elastic body in nodes.csv (default: the case's output_nodes).
         #[arg(long)]
         all_nodes: bool,
-        /// A checkpoint every N steps (overrides simulation.checkpoint_every_steps).
-        #[arg(long, value_name = "N")]
-        checkpoint_every: Option<u64>,
     },
     /// Continue a run from the newest whole checkpoint in its run folder.
     #[command(
@@ -63,18 +53,8 @@ enum Command {
     Resume {
         /// The run folder (holds case.toml and checkpoints/).
         dir: PathBuf,
-        /// A new simulation.end_time (s), after the checkpoint's time.
-        #[arg(long)]
-        end: Option<f64>,
-        /// Worker threads (default: all cores); the results do not depend on it.
-        #[arg(long)]
-        threads: Option<usize>,
-        /// No progress on stderr.
-        #[arg(long, short)]
-        quiet: bool,
-        /// A checkpoint every N steps from now on (overrides the case's).
-        #[arg(long, value_name = "N")]
-        checkpoint_every: Option<u64>,
+        #[command(flatten)]
+        going: Going,
     },
     /// Benchmark the fluid step on 2D and 3D scenes of 1e4 and 1e5 particles, then the structural step.
     Bench {
@@ -97,6 +77,23 @@ enum Command {
         #[arg(long, value_delimiter = ',', num_args = 1, hide = true)]
         scene: Option<Vec<usize>>,
     },
+}
+
+/// The options `run` and `resume` share.
+#[derive(clap::Args)]
+struct Going {
+    /// Override simulation.end_time (s); on resume, after the checkpoint's time.
+    #[arg(long)]
+    end: Option<f64>,
+    /// Worker threads (default: all cores); the results do not depend on it.
+    #[arg(long)]
+    threads: Option<usize>,
+    /// No progress on stderr.
+    #[arg(long, short)]
+    quiet: bool,
+    /// A checkpoint every N steps (overrides simulation.checkpoint_every_steps).
+    #[arg(long, value_name = "N")]
+    checkpoint_every: Option<u64>,
 }
 
 /// Command-line overrides of a case.
@@ -434,11 +431,14 @@ fn main() -> ExitCode {
             case,
             out,
             dp,
-            end,
-            threads,
-            quiet,
+            going:
+                Going {
+                    end,
+                    threads,
+                    quiet,
+                    checkpoint_every,
+                },
             all_nodes,
-            checkpoint_every,
         } => {
             let threads = set_threads(threads);
             let o = Overrides {
@@ -460,10 +460,13 @@ fn main() -> ExitCode {
         }
         Command::Resume {
             dir,
-            end,
-            threads,
-            quiet,
-            checkpoint_every,
+            going:
+                Going {
+                    end,
+                    threads,
+                    quiet,
+                    checkpoint_every,
+                },
         } => {
             let threads = set_threads(threads);
             let o = Overrides {

@@ -650,7 +650,6 @@ fn vtk_command(
     }
 }
 
-/// The output file: `-o`, or RUN/name.
 /// `post sweep`: summarise each run, write the CSVs, print the table.
 fn sweep_command(
     runs: &[PathBuf],
@@ -697,6 +696,7 @@ fn sweep_command(
     Ok(())
 }
 
+/// The output file: `-o`, or RUN/name.
 fn output_for(run: &Path, given: Option<PathBuf>, name: &str) -> Result<PathBuf, PostError> {
     series::output_path(run, given.as_deref(), name)
 }
