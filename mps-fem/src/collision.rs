@@ -8,18 +8,18 @@
 //! sweep), so the result is independent of order and thread count, and
 //! fluid-fluid pairs conserve momentum exactly.
 
-use crate::neighbours::NeighbourList;
 use crate::particles::Kind;
 use crate::vector::Vector;
 use rayon::prelude::*;
 
 /// Velocity corrections for the fluid particles; returns how many particles
-/// collided. `pos` and `vel` are the predicted r* and u*.
-pub fn corrections<const D: usize>(
+/// collided. `pos` and `vel` are the predicted r* and u*; `neighbours(i)`
+/// holds at least the particles within `distance` of i.
+pub fn corrections<'a, const D: usize>(
     pos: &[Vector<D>],
     vel: &[Vector<D>],
     kind: &[Kind],
-    nl: &NeighbourList,
+    neighbours: impl Fn(usize) -> &'a [u32] + Sync,
     distance: f64,
     coefficient: f64,
     out: &mut Vec<Vector<D>>,
@@ -34,7 +34,7 @@ pub fn corrections<const D: usize>(
             if kind[i] != Kind::Fluid {
                 return 0usize;
             }
-            for &j in nl.of(i) {
+            for &j in neighbours(i) {
                 let j = j as usize;
                 let d = pos[j] - pos[i];
                 let r2 = d.norm_squared();
@@ -56,7 +56,7 @@ pub fn corrections<const D: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::neighbours::Grid;
+    use crate::neighbours::{Grid, NeighbourList};
 
     #[test]
     fn head_on_pair_conserves_momentum_and_loses_energy_by_eps() {
@@ -69,7 +69,10 @@ mod tests {
         nl.build(&g, &pos, 0.04);
         let mut du = Vec::new();
         let eps = 0.5;
-        assert_eq!(corrections(&pos, &vel, &kind, &nl, 0.008, eps, &mut du), 2);
+        assert_eq!(
+            corrections(&pos, &vel, &kind, |i| nl.of(i), 0.008, eps, &mut du),
+            2
+        );
         let u: Vec<_> = (0..2).map(|i| vel[i] + du[i]).collect();
         assert!((u[0] + u[1] - vel[0] - vel[1]).norm() < 1e-14);
         // Normal relative velocity reverses and shrinks by eps.
@@ -78,6 +81,9 @@ mod tests {
         assert!((u[0][1] - 0.3).abs() < 1e-14);
         // Separating particles do not collide.
         let away = vec![vel[1], vel[0]];
-        assert_eq!(corrections(&pos, &away, &kind, &nl, 0.008, eps, &mut du), 0);
+        assert_eq!(
+            corrections(&pos, &away, &kind, |i| nl.of(i), 0.008, eps, &mut du),
+            0
+        );
     }
 }

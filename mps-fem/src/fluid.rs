@@ -135,16 +135,17 @@ impl std::fmt::Display for StepError {
     }
 }
 
-/// The smallest pressure among particle i and its neighbours within `re`.
+/// The smallest pressure among particle i and its neighbours within `ops.re`.
 fn min_pressure<const D: usize>(
     i: usize,
     pos: &[Vector<D>],
     p: &[f64],
     nl: &NeighbourList,
-    re: f64,
+    ops: &Operators,
 ) -> f64 {
+    let re = ops.re;
     let mut m = p[i];
-    for &j in nl.of(i) {
+    for &j in ops.within_re(i, nl) {
         let j = j as usize;
         if (pos[j] - pos[i]).norm_squared() < re * re {
             m = m.min(p[j]);
@@ -274,10 +275,14 @@ impl<const D: usize> Fluid<D> {
         let radius = self.ops.re.max(self.ops.re_lap);
         // Dummy particles only appear in other lists: they need none of their own.
         let kind = &self.particles.kind;
-        self.nl
-            .build_for(&self.grid, &self.particles.pos, radius, |i| {
-                kind[i] != Kind::Dummy
-            });
+        // Each list starts with the neighbours within the density radius.
+        self.nl.build_split(
+            &self.grid,
+            &self.particles.pos,
+            radius,
+            self.ops.re.min(radius),
+            |i| kind[i] != Kind::Dummy,
+        );
         self.index_of_id.resize(self.particles.len(), 0);
         for (k, &id) in self.particles.id.iter().enumerate() {
             self.index_of_id[id as usize] = k as u32;
@@ -361,14 +366,21 @@ impl<const D: usize> Fluid<D> {
                     }
                 });
         }
-        // 3. Collisions on (r*, u*).
+        // 3. Collisions on (r*, u*), over the list of the last search: a
+        //    pair now within the collision distance was within that plus
+        //    twice the largest displacement since then at the search, most
+        //    often inside the list's near prefix.
         let collisions = {
             let p = &self.particles;
+            let (pos, at) = (&p.pos, &self.search_pos);
+            let moved = reduce::max(p.len(), |i| (pos[i] - at[i]).norm());
+            let reach = prm.collision_distance * prm.l0 + 2.0 * moved;
+            let nl = &self.nl;
             collision::corrections(
                 &p.pos,
                 &p.vel,
                 &p.kind,
-                &self.nl,
+                |i| nl.within(i, reach),
                 prm.collision_distance * prm.l0,
                 prm.collision_coefficient,
                 &mut self.scratch,
@@ -511,11 +523,10 @@ impl<const D: usize> Fluid<D> {
                         let phi_i = match prm.gradient {
                             GradientModel::Paper => p.pressure[i],
                             GradientModel::Minimum => {
-                                -min_pressure(i, &p.pos, &p.pressure, nl, ops.re)
+                                -min_pressure(i, &p.pos, &p.pressure, nl, &ops)
                             }
                             GradientModel::MinimumSymmetric => {
-                                p.pressure[i]
-                                    - 2.0 * min_pressure(i, &p.pos, &p.pressure, nl, ops.re)
+                                p.pressure[i] - 2.0 * min_pressure(i, &p.pos, &p.pressure, nl, &ops)
                             }
                         };
                         ops.gradient(i, &p.pos, nl, phi_i, |j| Some(p.pressure[j]))
@@ -619,11 +630,11 @@ mod tests {
         );
         g.build(&pos).unwrap();
         let mut nl = NeighbourList::default();
-        nl.build(&g, &pos, 4.0 * l0);
+        nl.build_split(&g, &pos, 4.0 * l0, ops.re, |_| true);
         let b = Vector::<2>::new(300.0, -9810.0);
         let p: Vec<f64> = pos.iter().map(|x| 5000.0 + b.dot(x)).collect();
         let i = m / 2 + (m / 2) * m;
-        let pmin = min_pressure(i, &pos, &p, &nl, ops.re);
+        let pmin = min_pressure(i, &pos, &p, &nl, &ops);
         let brute = (0..pos.len())
             .filter(|&j| (pos[j] - pos[i]).norm() < ops.re)
             .map(|j| p[j])

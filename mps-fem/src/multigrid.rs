@@ -117,7 +117,7 @@ impl Default for Multigrid {
             over_correction: 1.7,
             kcycle: true,
             kcycle_tol: 0.25,
-            coarsest: 300,
+            coarsest: 64,
             levels: Vec::new(),
             work: Vec::new(),
             chol: Vec::new(),

@@ -4,8 +4,11 @@
 //! and a one-cell pad on every side, so a particle's 3^D stencil never leaves
 //! the grid. Particles are counting-sorted by cell; the caller permutes its
 //! arrays into that order so that neighbours lie close in memory. The search
-//! then builds one full neighbour list (CSR) at the largest radius; every
-//! operator filters it by its own radius. A later MPI build owns a set of
+//! then builds one full neighbour list (CSR) at the largest radius (the
+//! Laplacian's), each particle's neighbours within the smaller density
+//! radius first, so the operators at that radius (Eqs. 4, 5, 9, 11, the
+//! collisions) visit a quarter of the pairs in 2D; every operator still
+//! filters by its own radius. A later MPI build owns a set of
 //! cells plus a halo of this same grid.
 
 use crate::vector::Vector;
@@ -162,11 +165,15 @@ impl<const D: usize> Grid<D> {
 }
 
 /// Full neighbour lists in CSR form: `list[start[i]..start[i+1]]` are the
-/// particles `j != i` within the radius of particle i, in grid order.
+/// particles `j != i` within the radius of particle i; the first
+/// `near[i]` of them lie within the near radius. Each part is in grid order.
 #[derive(Clone, Debug, Default)]
 pub struct NeighbourList {
     pub start: Vec<u32>,
     pub list: Vec<u32>,
+    pub near: Vec<u32>,
+    /// The radius of the near prefix (the build's radius if none was given).
+    pub near_radius: f64,
 }
 
 impl NeighbourList {
@@ -184,48 +191,76 @@ impl NeighbourList {
         radius: f64,
         wanted: impl Fn(usize) -> bool + Sync,
     ) {
+        self.build_split(grid, pos, radius, radius, wanted);
+    }
+
+    /// As [`NeighbourList::build_for`], each list starting with the
+    /// neighbours within `near_radius` (at most `radius`).
+    pub fn build_split<const D: usize>(
+        &mut self,
+        grid: &Grid<D>,
+        pos: &[Vector<D>],
+        radius: f64,
+        near_radius: f64,
+        wanted: impl Fn(usize) -> bool + Sync,
+    ) {
         debug_assert!(radius <= grid.cell_size() * (1.0 + 1e-12));
+        debug_assert!(near_radius <= radius);
         let r2max = radius * radius;
+        let r2near = near_radius * near_radius;
         let n = pos.len();
         // Chunks of particles each collect their lists; joined in order, so the
         // result does not depend on the thread count.
         const CHUNK: usize = 1024;
-        let parts: Vec<(Vec<u32>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
+        let parts: Vec<(Vec<u32>, Vec<u32>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
             .into_par_iter()
             .map(|c| {
                 let (a, b) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
                 let mut counts = Vec::with_capacity(b - a);
+                let mut nears = Vec::with_capacity(b - a);
                 let mut list = Vec::new();
+                let mut far = Vec::new();
                 for i in a..b {
                     let before = list.len();
                     if wanted(i) {
                         let pi = pos[i];
                         grid.for_each_candidate(&pi, |j| {
-                            if j != i && (pos[j] - pi).norm_squared() < r2max {
-                                list.push(j as u32);
+                            let r2 = (pos[j] - pi).norm_squared();
+                            if j != i && r2 < r2max {
+                                if r2 < r2near {
+                                    list.push(j as u32);
+                                } else {
+                                    far.push(j as u32);
+                                }
                             }
                         });
                     }
+                    nears.push((list.len() - before) as u32);
+                    list.append(&mut far);
                     counts.push((list.len() - before) as u32);
                 }
-                (counts, list)
+                (counts, nears, list)
             })
             .collect();
+        self.near_radius = near_radius;
         self.start.clear();
         self.start.reserve(n + 1);
         self.start.push(0);
+        self.near.clear();
+        self.near.reserve(n);
         let mut acc = 0u32;
-        for (counts, _) in &parts {
+        for (counts, nears, _) in &parts {
             for c in counts {
                 acc += c;
                 self.start.push(acc);
             }
+            self.near.extend_from_slice(nears);
         }
         // Copy the chunks' lists into place in parallel.
         self.list.resize(acc as usize, 0);
         let mut rest = self.list.as_mut_slice();
         let mut slots: Vec<&mut [u32]> = Vec::with_capacity(parts.len());
-        for (_, list) in &parts {
+        for (_, _, list) in &parts {
             let (a, b) = rest.split_at_mut(list.len());
             slots.push(a);
             rest = b;
@@ -233,16 +268,36 @@ impl NeighbourList {
         slots
             .into_par_iter()
             .zip(parts.par_iter())
-            .for_each(|(dst, (_, src))| dst.copy_from_slice(src));
+            .for_each(|(dst, (_, _, src))| dst.copy_from_slice(src));
     }
 
+    /// Every neighbour of i (within the build's radius).
     #[inline(always)]
     pub fn of(&self, i: usize) -> &[u32] {
         &self.list[self.start[i] as usize..self.start[i + 1] as usize]
     }
 
+    /// The neighbours of i within [`NeighbourList::near_radius`] (at the
+    /// positions of the build).
+    #[inline(always)]
+    pub fn near(&self, i: usize) -> &[u32] {
+        let s = self.start[i] as usize;
+        &self.list[s..s + self.near[i] as usize]
+    }
+
+    /// The part of i's list to visit for pairs within `reach` at the
+    /// positions of the build: the near prefix where it covers `reach`.
+    #[inline(always)]
+    pub fn within(&self, i: usize, reach: f64) -> &[u32] {
+        if reach <= self.near_radius {
+            self.near(i)
+        } else {
+            self.of(i)
+        }
+    }
+
     pub fn bytes(&self) -> usize {
-        4 * (self.start.capacity() + self.list.capacity())
+        4 * (self.start.capacity() + self.list.capacity() + self.near.capacity())
     }
 }
 
@@ -279,6 +334,37 @@ mod tests {
         }
         check::<2>();
         check::<3>();
+    }
+
+    #[test]
+    fn near_prefix_holds_exactly_the_neighbours_within_the_near_radius() {
+        let mut s = 777u64;
+        let mut rnd = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let pos: Vec<Vector<2>> = (0..600).map(|_| Vector::<2>::new(rnd(), rnd())).collect();
+        let (r, near) = (0.12, 0.05);
+        let mut g = Grid::new(Vector::<2>::zeros(), Vector::<2>::repeat(1.0), r);
+        g.build(&pos).unwrap();
+        let mut nl = NeighbourList::default();
+        nl.build_split(&g, &pos, r, near, |_| true);
+        let mut full = NeighbourList::default();
+        full.build(&g, &pos, r);
+        for i in 0..pos.len() {
+            let close = |j: &u32| (pos[*j as usize] - pos[i]).norm() < near;
+            assert!(nl.near(i).iter().all(close), "particle {i}");
+            let mut all = nl.of(i).to_vec();
+            assert!(all[nl.near(i).len()..].iter().all(|j| !close(j)));
+            all.sort();
+            let mut expect = full.of(i).to_vec();
+            expect.sort();
+            assert_eq!(all, expect, "particle {i}");
+            assert_eq!(nl.within(i, near).len(), nl.near(i).len());
+            assert_eq!(nl.within(i, 1.5 * near).len(), all.len());
+        }
     }
 
     #[test]

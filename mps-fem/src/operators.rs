@@ -1,7 +1,9 @@
 //! The MPS particle-interaction models: number density (Eq. 9), gradient
 //! (Eq. 4), divergence (Eq. 5), Laplacian (Eq. 6) and the surface-asymmetry
 //! vector (Eq. 11), evaluated for one particle over its neighbour list.
-//! The list may be longer than an operator's radius: each filters by its own.
+//! The list may be longer than an operator's radius: each filters by its own,
+//! and those at the density radius visit only the list's near prefix when
+//! it covers that radius ([`NeighbourList::near`]).
 
 use crate::kernel::{weight, LatticeConstants};
 use crate::neighbours::NeighbourList;
@@ -18,6 +20,13 @@ pub struct Operators {
 }
 
 impl Operators {
+    /// The neighbours of i to visit at the density radius `re`: the list's
+    /// near prefix where it covers `re`, else the whole list.
+    #[inline(always)]
+    pub fn within_re<'a>(&self, i: usize, nl: &'a NeighbourList) -> &'a [u32] {
+        nl.within(i, self.re)
+    }
+
     pub fn new(dim: usize, l0: f64, re: f64, re_lap: f64) -> Self {
         Operators {
             re,
@@ -37,7 +46,7 @@ impl Operators {
     ) -> f64 {
         let pi = pos[i];
         let mut n = 0.0;
-        for &j in nl.of(i) {
+        for &j in self.within_re(i, nl) {
             let j = j as usize;
             if take(j) {
                 n += weight((pos[j] - pi).norm(), self.re);
@@ -59,7 +68,7 @@ impl Operators {
     ) -> Vector<D> {
         let pi = pos[i];
         let mut g = Vector::<D>::zeros();
-        for &j in nl.of(i) {
+        for &j in self.within_re(i, nl) {
             let j = j as usize;
             let d = pos[j] - pi;
             let r2 = d.norm_squared();
@@ -84,7 +93,7 @@ impl Operators {
         let pi = pos[i];
         let ui = u[i];
         let mut s = 0.0;
-        for &j in nl.of(i) {
+        for &j in self.within_re(i, nl) {
             let j = j as usize;
             let d = pos[j] - pi;
             let r2 = d.norm_squared();
@@ -150,7 +159,7 @@ impl Operators {
     ) -> Vector<D> {
         let pi = pos[i];
         let mut f = Vector::<D>::zeros();
-        for &j in nl.of(i) {
+        for &j in self.within_re(i, nl) {
             let d = pos[j as usize] - pi;
             let r = d.norm();
             if r < self.re {
