@@ -25,15 +25,21 @@ const GALERKIN_CHUNK: usize = 512;
 /// Bits per axis in a Morton key.
 const KEY_BITS: u32 = 21;
 
+/// A matrix entry type: the fine operator is stored in `f32` (the PPE,
+/// [`crate::pressure::Ppe::val`]), the coarse ones in `f64`.
+pub trait Value: Copy + Send + Sync + Into<f64> {}
+impl Value for f32 {}
+impl Value for f64 {}
+
 /// A borrowed CSR matrix.
 #[derive(Clone, Copy, Debug)]
-pub struct CsrRef<'a> {
+pub struct CsrRef<'a, V: Value = f64> {
     pub row_start: &'a [u32],
     pub col: &'a [u32],
-    pub val: &'a [f64],
+    pub val: &'a [V],
 }
 
-impl CsrRef<'_> {
+impl<V: Value> CsrRef<'_, V> {
     fn rows(&self) -> usize {
         self.row_start.len().saturating_sub(1)
     }
@@ -127,14 +133,14 @@ impl Default for Multigrid {
 }
 
 /// `t = b - A x`.
-fn residual(a: CsrRef<'_>, x: &[f64], b: &[f64], t: &mut [f64]) {
+fn residual<V: Value>(a: CsrRef<'_, V>, x: &[f64], b: &[f64], t: &mut [f64]) {
     t.par_chunks_mut(CHUNK).enumerate().for_each(|(c, tc)| {
         for (o, tk) in tc.iter_mut().enumerate() {
             let k = c * CHUNK + o;
             let (s, e) = (a.row_start[k] as usize, a.row_start[k + 1] as usize);
             let mut y = 0.0;
             for q in s..e {
-                y += a.val[q] * x[a.col[q] as usize];
+                y += a.val[q].into() * x[a.col[q] as usize];
             }
             *tk = b[k] - y;
         }
@@ -142,14 +148,14 @@ fn residual(a: CsrRef<'_>, x: &[f64], b: &[f64], t: &mut [f64]) {
 }
 
 /// `v = A x`.
-fn matvec(a: CsrRef<'_>, x: &[f64], v: &mut [f64]) {
+fn matvec<V: Value>(a: CsrRef<'_, V>, x: &[f64], v: &mut [f64]) {
     v.par_chunks_mut(CHUNK).enumerate().for_each(|(c, vc)| {
         for (o, vk) in vc.iter_mut().enumerate() {
             let k = c * CHUNK + o;
             let (s, e) = (a.row_start[k] as usize, a.row_start[k + 1] as usize);
             let mut y = 0.0;
             for q in s..e {
-                y += a.val[q] * x[a.col[q] as usize];
+                y += a.val[q].into() * x[a.col[q] as usize];
             }
             *vk = y;
         }
@@ -184,7 +190,7 @@ type CsrParts = (Vec<u32>, Vec<u32>, Vec<f64>, Vec<f64>);
 
 /// Galerkin product `P^T A P` for piecewise-constant P: the coarse CSR and
 /// its diagonal.
-fn galerkin(a: CsrRef<'_>, lv: &Level, nc: usize) -> CsrParts {
+fn galerkin<V: Value>(a: CsrRef<'_, V>, lv: &Level, nc: usize) -> CsrParts {
     let parts: Vec<CsrParts> = (0..nc.div_ceil(GALERKIN_CHUNK))
         .into_par_iter()
         .map_init(
@@ -202,7 +208,7 @@ fn galerkin(a: CsrRef<'_>, lv: &Level, nc: usize) -> CsrParts {
                         let i = i as usize;
                         for q in a.row_start[i] as usize..a.row_start[i + 1] as usize {
                             let cj = lv.agg[a.col[q] as usize] as usize;
-                            let v = a.val[q];
+                            let v: f64 = a.val[q].into();
                             if mark[cj] == u32::MAX {
                                 mark[cj] = (cols.len() - start) as u32;
                                 cols.push(cj as u32);
@@ -244,6 +250,16 @@ fn galerkin(a: CsrRef<'_>, lv: &Level, nc: usize) -> CsrParts {
         diag.extend_from_slice(&d);
     }
     (row_start, col, val, diag)
+}
+
+/// Adds the n x n sparse `a` into the row-major dense `out`.
+fn add_dense<V: Value>(a: CsrRef<'_, V>, out: &mut [f64]) {
+    let n = a.rows();
+    for i in 0..n {
+        for q in a.row_start[i] as usize..a.row_start[i + 1] as usize {
+            out[i * n + a.col[q] as usize] += a.val[q].into();
+        }
+    }
 }
 
 /// In-place dense Cholesky (lower triangle, row-major). A pivot that is not
@@ -302,7 +318,7 @@ impl Multigrid {
     /// Builds the hierarchy for the fine matrix `a` with diagonal `diag`,
     /// whose unknown i lies in the cell of Morton key `key[i]` (cells of
     /// about two particle spacings, D = `dim` axes interleaved).
-    pub fn setup(&mut self, a: CsrRef<'_>, diag: &[f64], key: &[u64], dim: usize) {
+    pub fn setup<V: Value>(&mut self, a: CsrRef<'_, V>, diag: &[f64], key: &[u64], dim: usize) {
         let dim = dim as u32;
         let omega = self.omega;
         let weights = |d: &[f64]| -> Vec<f64> {
@@ -353,16 +369,16 @@ impl Multigrid {
             let nc = keys.len();
             let (rs, c, v, d) = {
                 let lv = &levels[l];
-                let op = if l == 0 {
-                    a
+                if l == 0 {
+                    galerkin(a, lv, nc)
                 } else {
-                    CsrRef {
+                    let op = CsrRef {
                         row_start: &lv.row_start,
                         col: &lv.col,
                         val: &lv.val,
-                    }
-                };
-                galerkin(op, lv, nc)
+                    };
+                    galerkin(op, lv, nc)
+                }
             };
             levels.push(Level {
                 row_start: rs,
@@ -388,15 +404,15 @@ impl Multigrid {
         self.chol.resize(nc * nc, 0.0);
         {
             let lv = &levels[last];
-            let (rs, cl, vl): (&[u32], &[u32], &[f64]) = if last == 0 {
-                (a.row_start, a.col, a.val)
+            if last == 0 {
+                add_dense(a, &mut self.chol);
             } else {
-                (&lv.row_start, &lv.col, &lv.val)
-            };
-            for i in 0..nc {
-                for q in rs[i] as usize..rs[i + 1] as usize {
-                    self.chol[i * nc + cl[q] as usize] += vl[q];
-                }
+                let op = CsrRef {
+                    row_start: &lv.row_start,
+                    col: &lv.col,
+                    val: &lv.val,
+                };
+                add_dense(op, &mut self.chol);
             }
         }
         cholesky(&mut self.chol, nc);
@@ -418,7 +434,7 @@ impl Multigrid {
     }
 
     /// `z = M^-1 r`: one cycle on the fine matrix `a` (the one of setup).
-    pub fn apply(&mut self, a: CsrRef<'_>, r: &[f64], z: &mut [f64]) {
+    pub fn apply<V: Value>(&mut self, a: CsrRef<'_, V>, r: &[f64], z: &mut [f64]) {
         let mut work = std::mem::take(&mut self.work);
         let (w0, rest) = work.split_first_mut().expect("setup before apply");
         self.cycle(0, a, r, z, &mut w0.t, rest);
@@ -434,10 +450,10 @@ impl Multigrid {
         }
     }
 
-    fn cycle(
+    fn cycle<V: Value>(
         &self,
         l: usize,
-        a: CsrRef<'_>,
+        a: CsrRef<'_, V>,
         b: &[f64],
         x: &mut [f64],
         t: &mut [f64],
@@ -557,7 +573,7 @@ impl Multigrid {
     }
 
     /// One damped Jacobi sweep `x += omega D^-1 (b - A x)`.
-    fn sweep(&self, lv: &Level, a: CsrRef<'_>, b: &[f64], x: &mut [f64], t: &mut [f64]) {
+    fn sweep<V: Value>(&self, lv: &Level, a: CsrRef<'_, V>, b: &[f64], x: &mut [f64], t: &mut [f64]) {
         residual(a, x, b, t);
         let t = &*t;
         x.par_chunks_mut(CHUNK).enumerate().for_each(|(c, xc)| {
