@@ -73,6 +73,10 @@ enum Command {
         /// Only the structural steps (hexahedral box, ship beam).
         #[arg(long)]
         structures: bool,
+        /// Only the memory bandwidth: a STREAM-like triad against the PPE's
+        /// matrix product and solve on the 2D scene of 1e5 particles.
+        #[arg(long)]
+        memory: bool,
         /// Internal: run one scene DIM,PARTICLES and print its figures as JSON.
         #[arg(long, value_delimiter = ',', num_args = 1, hide = true)]
         scene: Option<Vec<usize>>,
@@ -482,6 +486,7 @@ fn main() -> ExitCode {
             steps,
             dims,
             structures,
+            memory,
             scene,
         } => {
             let threads = set_threads(threads);
@@ -499,10 +504,17 @@ fn main() -> ExitCode {
                     return ExitCode::from(2);
                 }
                 None => {
-                    if !structures {
+                    if !structures && !memory {
                         mps_fem::bench::run(large, steps, &dims, threads);
                     }
-                    mps_fem::bench::bench_structures(steps.max(20));
+                    if !memory {
+                        mps_fem::bench::bench_structures(steps.max(20));
+                    }
+                    if memory || !structures {
+                        // 3 arrays of 32 MB: far beyond the caches.
+                        let b = mps_fem::bandwidth::measure(100_000, 1 << 22, steps.max(5));
+                        mps_fem::bandwidth::print(&b);
+                    }
                 }
             }
             ExitCode::SUCCESS

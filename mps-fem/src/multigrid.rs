@@ -573,7 +573,14 @@ impl Multigrid {
     }
 
     /// One damped Jacobi sweep `x += omega D^-1 (b - A x)`.
-    fn sweep<V: Value>(&self, lv: &Level, a: CsrRef<'_, V>, b: &[f64], x: &mut [f64], t: &mut [f64]) {
+    fn sweep<V: Value>(
+        &self,
+        lv: &Level,
+        a: CsrRef<'_, V>,
+        b: &[f64],
+        x: &mut [f64],
+        t: &mut [f64],
+    ) {
         residual(a, x, b, t);
         let t = &*t;
         x.par_chunks_mut(CHUNK).enumerate().for_each(|(c, xc)| {

@@ -26,7 +26,9 @@ pub struct Grid<const D: usize> {
     cell: f64,
     /// Cells along each axis, the pad included.
     dims: [usize; D],
-    /// Linear offsets of the 3^D stencil.
+    /// Linear offsets of the 3^(D-1) rows of the 3^D stencil, each row's
+    /// middle cell: the three cells of a row are consecutive along axis 0,
+    /// so their particles are one run of the sorted order.
     stencil: Vec<isize>,
     /// Particle indices sorted by cell (stable: equal cells keep index order).
     pub order: Vec<u32>,
@@ -43,8 +45,8 @@ impl<const D: usize> Grid<D> {
         }
         let origin = lo - Vector::<D>::repeat(cell);
         let mut stencil = vec![0isize];
-        let mut stride = 1isize;
-        for d in dims.iter() {
+        let mut stride = dims[0] as isize;
+        for d in dims.iter().skip(1) {
             let prev = stencil.clone();
             stencil.clear();
             for k in -1..=1 {
@@ -137,7 +139,8 @@ impl<const D: usize> Grid<D> {
         let Some(c) = self.cell_of(p) else { return };
         for s in &self.stencil {
             let cc = (c as isize + s) as usize;
-            let (a, b) = (self.cell_start[cc], self.cell_start[cc + 1]);
+            // Cells cc - 1, cc, cc + 1 (the pad keeps them in the grid).
+            let (a, b) = (self.cell_start[cc - 1], self.cell_start[cc + 2]);
             for k in a..b {
                 f(self.order[k as usize] as usize);
             }

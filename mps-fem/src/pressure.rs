@@ -347,6 +347,11 @@ impl Ppe {
         parts.iter().sum()
     }
 
+    /// `y = A x` with the assembled matrix; returns `x . y`.
+    pub fn product(&self, x: &[f64], y: &mut [f64]) -> f64 {
+        Self::matvec_dot(&self.row_start, &self.col, &self.val, x, y)
+    }
+
     /// Preconditioned CG (by [`Ppe::solver`]) until `|r| <= tol |b|` or
     /// `max_iter`, starting from the warm start in `x`.
     pub fn solve(&mut self, tol: f64, max_iter: usize) -> SolveReport {
@@ -525,9 +530,7 @@ impl Ppe {
             + self.row_start.capacity()
             + self.col.capacity())
             + 4 * self.val.capacity()
-            + 8 * (self.diag.capacity()
-                + self.rhs.capacity()
-                + self.x.capacity())
+            + 8 * (self.diag.capacity() + self.rhs.capacity() + self.x.capacity())
             + 8 * (self.r.capacity() + self.z.capacity() + self.p.capacity() + self.q.capacity())
             + 8 * self.key.capacity()
             + self.mg.bytes()
