@@ -34,6 +34,7 @@
 //! Delta of Section 4.1) and [`motions`] (surge, heave, pitch) write time
 //! series.
 
+pub mod advice;
 pub mod bandwidth;
 pub mod beam;
 pub mod bench;

@@ -203,6 +203,9 @@ fn check<const D: usize>(case: &Case, path: &Path) -> Result<(), CaseError> {
         sim.memory_estimate() as f64 / 1048576.0
     );
     println!("probes      {}", sim.probe_names().len());
+    for a in mps_fem::advice::advise(case, &sim) {
+        println!("advice      {a}");
+    }
     println!("ok");
     Ok(())
 }
