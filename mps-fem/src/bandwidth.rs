@@ -26,14 +26,16 @@ pub struct Bandwidth {
     pub triad_gb_s: f64,
     pub unknowns: usize,
     pub nonzeros: usize,
-    /// Median time of one product (s) and its rate (GB/s).
+    /// Best time of one product (s) and its rate (GB/s).
     pub product_s: f64,
     pub product_gb_s: f64,
-    /// Median time of a whole solve from the scene's warm start (s), its
+    /// Median time of a whole solve from zero (s), its
     /// iterations, and the share of it the fine-level products take at the
     /// measured rate (three a K-cycle iteration: residual, smoothing,
     /// the outer CG's product).
     pub solve_s: f64,
+    /// The multigrid setup and the first residual (s).
+    pub setup_s: f64,
     pub solve_iterations: usize,
     pub solve_share_in_products: f64,
 }
@@ -81,25 +83,33 @@ pub fn measure(particles: usize, triad_elements: usize, reps: usize) -> Bandwidt
     let (m, nnz) = (ppe.rhs.len(), ppe.val.len());
     let x = vec![1.0f64; m];
     let mut y = vec![0.0f64; m];
-    let product_s = median(
-        (0..reps.max(1))
-            .map(|_| {
-                let t = Instant::now();
-                ppe.product(&x, &mut y);
-                t.elapsed().as_secs_f64()
-            })
-            .collect(),
-    );
+    // Best of the repetitions, as the triad (and STREAM).
+    let product_s = (0..reps.max(1))
+        .map(|_| {
+            let t = Instant::now();
+            ppe.product(&x, &mut y);
+            t.elapsed().as_secs_f64()
+        })
+        .fold(f64::INFINITY, f64::min);
     let bytes = 8 * nnz + 4 * (m + 1) + 16 * m;
-    let (mut solve_times, mut iterations) = (Vec::new(), 0);
+    // Solves from zero (the step's warm start is already converged), and
+    // the same stopped before the first iteration: the multigrid setup.
+    let tol = sim.fluid().params.ppe_tolerance;
+    let (mut solve_times, mut setup_times, mut iterations) = (Vec::new(), Vec::new(), 0);
     for _ in 0..reps.clamp(1, 5) {
-        let mut p = ppe.clone();
-        let t = Instant::now();
-        let rep = p.solve(sim.fluid().params.ppe_tolerance, 5000);
-        solve_times.push(t.elapsed().as_secs_f64());
-        iterations = rep.iterations;
+        for (max_iter, times) in [(5000, &mut solve_times), (0, &mut setup_times)] {
+            let mut p = ppe.clone();
+            p.x.iter_mut().for_each(|x| *x = 0.0);
+            let t = Instant::now();
+            let rep = p.solve(tol, max_iter);
+            times.push(t.elapsed().as_secs_f64());
+            if max_iter > 0 {
+                iterations = rep.iterations;
+            }
+        }
     }
     let solve_s = median(solve_times);
+    let setup_s = median(setup_times);
     Bandwidth {
         triad_elements,
         triad_gb_s,
@@ -108,6 +118,7 @@ pub fn measure(particles: usize, triad_elements: usize, reps: usize) -> Bandwidt
         product_s,
         product_gb_s: bytes as f64 / product_s / 1e9,
         solve_s,
+        setup_s,
         solve_iterations: iterations,
         solve_share_in_products: (3 * iterations + 1) as f64 * product_s / solve_s,
     }
@@ -130,10 +141,11 @@ pub fn print(b: &Bandwidth) {
         100.0 * b.product_gb_s / b.triad_gb_s
     );
     println!(
-        "PPE solve: {:.1} ms, {} iterations, {:.0} % of it in fine-level products",
+        "PPE solve from zero: {:.1} ms, {} iterations, {:.0} % of it in fine-level products; multigrid setup {:.1} ms",
         1e3 * b.solve_s,
         b.solve_iterations,
-        100.0 * b.solve_share_in_products
+        100.0 * b.solve_share_in_products,
+        1e3 * b.setup_s
     );
 }
 

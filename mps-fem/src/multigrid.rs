@@ -132,17 +132,33 @@ impl Default for Multigrid {
     }
 }
 
+/// Row k of `A x`. Four partial sums break the chain of dependent
+/// additions (the product is then bound by memory, not by the adder's
+/// latency); their order is fixed, so the result is too.
+#[inline(always)]
+pub fn row_product<V: Value>(a: CsrRef<'_, V>, k: usize, x: &[f64]) -> f64 {
+    let (s, e) = (a.row_start[k] as usize, a.row_start[k + 1] as usize);
+    let (val, col) = (&a.val[s..e], &a.col[s..e]);
+    let mut acc = [0.0f64; 4];
+    let (vq, vr) = val.split_at(val.len() & !3);
+    let (cq, cr) = col.split_at(vq.len());
+    for (v, c) in vq.chunks_exact(4).zip(cq.chunks_exact(4)) {
+        for l in 0..4 {
+            acc[l] += v[l].into() * x[c[l] as usize];
+        }
+    }
+    for (v, c) in vr.iter().zip(cr) {
+        acc[0] += (*v).into() * x[*c as usize];
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
+}
+
 /// `t = b - A x`.
 fn residual<V: Value>(a: CsrRef<'_, V>, x: &[f64], b: &[f64], t: &mut [f64]) {
     t.par_chunks_mut(CHUNK).enumerate().for_each(|(c, tc)| {
         for (o, tk) in tc.iter_mut().enumerate() {
             let k = c * CHUNK + o;
-            let (s, e) = (a.row_start[k] as usize, a.row_start[k + 1] as usize);
-            let mut y = 0.0;
-            for q in s..e {
-                y += a.val[q].into() * x[a.col[q] as usize];
-            }
-            *tk = b[k] - y;
+            *tk = b[k] - row_product(a, k, x);
         }
     });
 }
@@ -151,13 +167,7 @@ fn residual<V: Value>(a: CsrRef<'_, V>, x: &[f64], b: &[f64], t: &mut [f64]) {
 fn matvec<V: Value>(a: CsrRef<'_, V>, x: &[f64], v: &mut [f64]) {
     v.par_chunks_mut(CHUNK).enumerate().for_each(|(c, vc)| {
         for (o, vk) in vc.iter_mut().enumerate() {
-            let k = c * CHUNK + o;
-            let (s, e) = (a.row_start[k] as usize, a.row_start[k + 1] as usize);
-            let mut y = 0.0;
-            for q in s..e {
-                y += a.val[q].into() * x[a.col[q] as usize];
-            }
-            *vk = y;
+            *vk = row_product(a, c * CHUNK + o, x);
         }
     });
 }

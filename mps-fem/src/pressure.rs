@@ -326,6 +326,11 @@ impl Ppe {
     /// `q = A p` and returns `p . q` (fused; per-chunk partial sums added
     /// in order, so the result does not depend on the thread count).
     fn matvec_dot(row_start: &[u32], col: &[u32], val: &[f32], p: &[f64], q: &mut [f64]) -> f64 {
+        let a = CsrRef {
+            row_start,
+            col,
+            val,
+        };
         let parts: Vec<f64> = q
             .par_chunks_mut(CHUNK)
             .enumerate()
@@ -333,11 +338,7 @@ impl Ppe {
                 let mut s = 0.0;
                 for (o, qk) in qc.iter_mut().enumerate() {
                     let k = c * CHUNK + o;
-                    let (a, b) = (row_start[k] as usize, row_start[k + 1] as usize);
-                    let mut y = 0.0;
-                    for e in a..b {
-                        y += f64::from(val[e]) * p[col[e] as usize];
-                    }
+                    let y = multigrid::row_product(a, k, p);
                     *qk = y;
                     s += p[k] * y;
                 }
