@@ -320,6 +320,11 @@ impl Multigrid {
         self.levels.len()
     }
 
+    /// Stored entries per coarse level (the fine one is the caller's).
+    pub fn nonzeros(&self) -> Vec<usize> {
+        self.levels.iter().skip(1).map(|l| l.val.len()).collect()
+    }
+
     /// Unknowns per level, finest first.
     pub fn sizes(&self) -> Vec<usize> {
         self.levels.iter().map(|l| l.wdiag.len()).collect()

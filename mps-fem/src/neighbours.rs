@@ -34,6 +34,8 @@ pub struct Grid<const D: usize> {
     pub order: Vec<u32>,
     /// `order[cell_start[c]..cell_start[c+1]]` are the particles in cell c.
     cell_start: Vec<u32>,
+    /// `order` is the identity (the caller permuted its arrays).
+    sorted: bool,
 }
 
 impl<const D: usize> Grid<D> {
@@ -62,6 +64,7 @@ impl<const D: usize> Grid<D> {
             stencil,
             order: Vec::new(),
             cell_start: vec![0; ncells + 1],
+            sorted: false,
         }
     }
 
@@ -115,6 +118,7 @@ impl<const D: usize> Grid<D> {
             self.cell_start[k] += self.cell_start[k - 1];
         }
         let mut next = self.cell_start.clone();
+        self.sorted = false;
         self.order.resize(pos.len(), 0);
         for (i, &c) in cells.iter().enumerate() {
             let slot = &mut next[c as usize];
@@ -130,6 +134,7 @@ impl<const D: usize> Grid<D> {
             .iter_mut()
             .enumerate()
             .for_each(|(k, o)| *o = k as u32);
+        self.sorted = true;
     }
 
     /// Calls `f(j)` for every particle in the 3^D cells around point `p`
@@ -141,8 +146,12 @@ impl<const D: usize> Grid<D> {
             let cc = (c as isize + s) as usize;
             // Cells cc - 1, cc, cc + 1 (the pad keeps them in the grid).
             let (a, b) = (self.cell_start[cc - 1], self.cell_start[cc + 2]);
-            for k in a..b {
-                f(self.order[k as usize] as usize);
+            if self.sorted {
+                (a as usize..b as usize).for_each(&mut f);
+            } else {
+                for k in a..b {
+                    f(self.order[k as usize] as usize);
+                }
             }
         }
     }

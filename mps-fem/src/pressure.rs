@@ -734,9 +734,11 @@ mod tests {
         let t = Instant::now();
         let rg = g.solve(1e-7, 5000);
         println!(
-            "multigrid from 0: {rg:?} {:.4} s, sizes {:?}",
+            "multigrid from 0: {rg:?} {:.4} s, sizes {:?}, fine nonzeros {}, coarse {:?}",
             t.elapsed().as_secs_f64(),
-            g.mg.sizes()
+            g.mg.sizes(),
+            g.val.len(),
+            g.mg.nonzeros()
         );
         println!(
             "relative difference {:.3e}",
