@@ -51,17 +51,6 @@ pub fn scene_case(dim: usize, target: usize) -> Case {
     Case::parse(&text(m), Path::new("<bench>")).expect("bench case is valid")
 }
 
-fn peak_rss_bytes() -> Option<usize> {
-    let s = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kb: usize = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
-}
-
-fn reset_peak_rss() {
-    let _ = std::fs::write("/proc/self/clear_refs", "5");
-}
-
 /// One scene's figures.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct BenchRow {
@@ -83,7 +72,7 @@ pub struct BenchRow {
 /// One scene in this process (its peak memory is this process's).
 pub fn bench_one<const D: usize>(target: usize, steps: usize) -> BenchRow {
     let case = scene_case(D, target);
-    reset_peak_rss();
+    crate::memory::reset_peak();
     let mut sim =
         Simulation::<D>::from_case(&case, Path::new("<bench>")).expect("bench scene builds");
     for _ in 0..3 {
@@ -121,7 +110,7 @@ pub fn bench_one<const D: usize>(target: usize, steps: usize) -> BenchRow {
         share_ppe_solve: sol / total,
         share_rest: rest / total,
         mean_ppe_iterations: (sim.counters.ppe_iterations - it0) as f64 / steps as f64,
-        peak_bytes_per_particle: peak_rss_bytes()
+        peak_bytes_per_particle: crate::memory::peak_resident_bytes()
             .map(|b| b as f64 / n as f64)
             .unwrap_or(f64::NAN),
         model_bytes_per_particle: sim.fluid().bytes() as f64 / n as f64,

@@ -51,6 +51,7 @@ pub mod front;
 pub mod gauges;
 pub mod hexahedron;
 pub mod kernel;
+pub mod memory;
 pub mod mooring;
 pub mod motions;
 pub mod multigrid;

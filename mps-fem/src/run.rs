@@ -182,6 +182,7 @@ fn summary_json<const D: usize>(
         "sim_time_s": sim.time,
         "end_time_s": sim.end_time,
         "wall_s": wall,
+        "peak_memory_bytes": crate::memory::peak_resident_bytes(),
         "particles": { "fluid": f, "wall": w, "dummy": d, "total": f + w + d },
         "mean_ppe_iterations": sim.mean_ppe_iterations(),
         "ppe_unconverged_steps": sim.counters.ppe_unconverged,
