@@ -90,15 +90,9 @@ pub fn front(f: &Frame, dp: f64) -> f64 {
     mps_fem::front::front_x(f, dp).expect("a frame with fluid")
 }
 
-/// Linear interpolation in a sorted (x, y) series.
+/// Linear interpolation in a sorted (x, y) series (`mps_fem::accuracy`).
 pub fn interp(series: &[(f64, f64)], x: f64) -> Option<f64> {
-    series
-        .windows(2)
-        .find(|w| w[0].0 <= x && x <= w[1].0)
-        .map(|w| {
-            let (a, b) = (w[0], w[1]);
-            a.1 + (b.1 - a.1) * (x - a.0) / (b.0 - a.0)
-        })
+    mps_fem::accuracy::interp(series, x)
 }
 
 /// One column of a run folder's probes.csv as (t, value).
@@ -132,21 +126,9 @@ pub fn node_series(dir: &Path, node: &str, component: usize) -> Vec<(f64, f64)> 
 }
 
 /// The largest value of a series averaged over a centred window of
-/// `window` seconds, over t in [t0, t1]: (value, time).
+/// `window` seconds, over t in [t0, t1]: (value, time) (`mps_fem::accuracy`).
 pub fn windowed_peak(series: &[(f64, f64)], window: f64, t0: f64, t1: f64) -> (f64, f64) {
-    let mut best = (f64::MIN, 0.0);
-    for &(t, _) in series.iter().filter(|p| p.0 >= t0 && p.0 <= t1) {
-        let inside: Vec<f64> = series
-            .iter()
-            .filter(|p| (p.0 - t).abs() <= 0.5 * window + 1e-12)
-            .map(|p| p.1)
-            .collect();
-        let mean = inside.iter().sum::<f64>() / inside.len() as f64;
-        if mean > best.0 {
-            best = (mean, t);
-        }
-    }
-    best
+    mps_fem::accuracy::windowed_peak(series, window, t0, t1)
 }
 
 /// bodies.csv rows of one body, the name column left out: 2D t, x, y,
@@ -167,19 +149,10 @@ pub fn body_rows(dir: &Path, name: &str) -> Vec<Vec<f64>> {
         .collect()
 }
 
-/// Still-water level: mean over the given x ranges of the highest fluid
-/// particle per dp-wide column, plus dp/2 (the cell's top face).
+/// Still-water level (2D): mean over the given x ranges of the highest
+/// fluid particle per dp-wide column, plus dp/2 (`mps_fem::gauges`).
 pub fn water_level(f: &Frame, dp: f64, ranges: &[(f64, f64)]) -> f64 {
-    let mut tops = std::collections::BTreeMap::<i64, f64>::new();
-    for i in 0..f.kind.len() {
-        let [x, y, _] = f.pos[i];
-        if f.kind[i] == 0 && ranges.iter().any(|(a, b)| x > *a && x < *b) {
-            let c = (x / dp).floor() as i64;
-            let e = tops.entry(c).or_insert(f64::MIN);
-            *e = e.max(y);
-        }
-    }
-    tops.values().sum::<f64>() / tops.len() as f64 + 0.5 * dp
+    mps_fem::gauges::still_level(f, dp, ranges)
 }
 
 /// nodes.csv rows of one named node, of body `body` (any body if empty):

@@ -84,42 +84,40 @@ fn hydrostatic_plate_deflects_as_the_clamped_plate_formula() {
     let t0 = std::time::Instant::now();
     assert_eq!(run_case(&case, dir.path(), |_| {}), Outcome::Finished);
     println!("wall {:.1} s", t0.elapsed().as_secs_f64());
-    let (rho, g, hw, l): (f64, f64, f64, f64) = (1000.0, 9.81, 2.0, 1.0);
-    let (e, nu, h, rho_s) = (67.5e9, 0.34, 0.05, 2700.0);
+    // mps_fem::accuracy::plate (what `mps-fem study --metric plate`
+    // reports) takes E I, rho_s A, L and H from the case; the case's plate
+    // modulus is E / (1 - nu^2) of the formula's D with E = 67.5 GPa,
+    // nu = 0.34, h = 0.05 m.
+    let p =
+        mps_fem::accuracy::plate(dir.path(), &mps_fem::case::Case::load(&case).unwrap()).unwrap();
+    let (e, nu, h): (f64, f64, f64) = (67.5e9, 0.34, 0.05);
     let d = e * h * h * h / (12.0 * (1.0 - nu * nu));
-    let w = -g * (rho * hw + rho_s * h) * l.powi(4) / (384.0 * d);
-    let text = std::fs::read_to_string(dir.path().join("nodes.csv")).unwrap();
-    let mid: Vec<(f64, f64)> = text
-        .lines()
-        .skip(1)
-        .filter(|r| r.split(',').nth(2) == Some("mid"))
-        .map(|r| {
-            let c: Vec<&str> = r.split(',').collect();
-            (c[0].parse().unwrap(), c[4].parse().unwrap())
-        })
-        .collect();
-    let late: Vec<f64> = mid.iter().filter(|p| p.0 >= 0.7).map(|p| p.1).collect();
-    assert!(late.len() > 200);
-    let mean = late.iter().sum::<f64>() / late.len() as f64;
-    let spread = late.iter().cloned().fold(f64::MIN, f64::max)
-        - late.iter().cloned().fold(f64::MAX, f64::min);
-    let err = (mean - w).abs() / w.abs();
+    let w = -9.81 * (1000.0 * 2.0 + 2700.0 * h) / (384.0 * d);
+    assert!((p.analytic / w - 1.0).abs() < 1e-6, "{} vs {w}", p.analytic);
+    assert!(p.samples > 200);
     println!(
-        "mid-span {mean:.4e} m vs {w:.4e} m: error {:.2} %, spread {:.2e} m",
-        100.0 * err,
-        spread
+        "mid-span {:.4e} m vs {:.4e} m: error {:.2} %, spread {:.2e} m",
+        p.deflection,
+        p.analytic,
+        100.0 * p.deflection_error,
+        p.spread
     );
-    assert!(err < 0.05, "deflection error {:.2} %", 100.0 * err);
-    let rows = body_rows(dir.path(), "plate");
-    let fy: Vec<f64> = rows.iter().filter(|r| r[0] >= 0.7).map(|r| r[8]).collect();
-    let p = -fy.iter().sum::<f64>() / fy.len() as f64 / l;
-    let perr = (p - rho * g * hw).abs() / (rho * g * hw);
+    assert!(
+        p.deflection_error < 0.05,
+        "deflection error {:.2} %",
+        100.0 * p.deflection_error
+    );
     println!(
-        "mean pressure on the plate {p:.1} Pa vs rho g H {:.1} Pa: {:.2} %",
-        rho * g * hw,
-        100.0 * perr
+        "mean pressure on the plate {:.1} Pa vs rho g H {:.1} Pa: {:.2} %",
+        p.pressure,
+        p.hydrostatic,
+        100.0 * p.pressure_error
     );
-    assert!(perr < 0.03, "pressure error {:.2} %", 100.0 * perr);
+    assert!(
+        p.pressure_error < 0.03,
+        "pressure error {:.2} %",
+        100.0 * p.pressure_error
+    );
 }
 
 /// A body's pressure probe reads its wall particles: the keel probe of a

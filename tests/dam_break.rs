@@ -14,48 +14,26 @@
 mod common;
 use common::*;
 use mps_fem::run::Outcome;
-use std::path::Path;
 
 const L: f64 = 0.146;
 
-/// (T, Z) of the simulated front, one point per frame.
-fn simulated_front(dir: &Path, dp: f64) -> Vec<(f64, f64)> {
-    let scale = (2.0 * 9.81 / L).sqrt();
-    frames(dir)
-        .iter()
-        .map(|f| (f.time * scale, front(f, dp) / L))
-        .collect()
-}
-
-/// Worst and mean relative error against each digitization, T in (0, 2.5].
+/// Worst and mean relative error against each digitization, T in (0, 2.5]
+/// (`mps_fem::front::errors`, which `mps-fem study --metric front` reports).
 fn errors(sim: &[(f64, f64)]) -> Vec<(String, f64, f64)> {
-    let mut out = Vec::new();
-    for (file, tcol) in [
-        ("koshizuka_oka1996_front_pysph.csv", 0),
-        ("koshizuka_oka1996_front_dualsphysics.csv", 2),
-    ] {
-        let (header, rows) = read_csv(&reference(file));
-        let zcol = header.iter().position(|h| h == "Z").unwrap();
-        let errs: Vec<f64> = rows
-            .iter()
-            .filter(|r| r[tcol] > 0.0 && r[tcol] <= 2.5)
-            .map(|r| {
-                let z = interp(sim, r[tcol])
-                    .unwrap_or_else(|| panic!("no simulated front at T = {}", r[tcol]));
-                (z - r[zcol]).abs() / r[zcol]
-            })
-            .collect();
-        let worst = errs.iter().cloned().fold(0.0, f64::max);
-        let mean = errs.iter().sum::<f64>() / errs.len() as f64;
-        println!(
-            "{file}: worst {:.1} %, mean {:.1} % over {} points",
-            100.0 * worst,
-            100.0 * mean,
-            errs.len()
-        );
-        out.push((file.to_owned(), worst, mean));
-    }
-    out
+    let dir = reference("koshizuka_oka1996_front_pysph.csv");
+    let errs = mps_fem::front::errors(sim, dir.parent().unwrap()).unwrap();
+    errs.iter()
+        .map(|e| {
+            println!(
+                "{}: worst {:.1} %, mean {:.1} % over {} points",
+                e.reference,
+                100.0 * e.worst,
+                100.0 * e.mean,
+                e.points
+            );
+            (e.reference.to_owned(), e.worst, e.mean)
+        })
+        .collect()
 }
 
 fn run(case: &str) -> (tempfile::TempDir, Vec<(f64, f64)>, f64) {
@@ -68,10 +46,13 @@ fn run_with(
 ) -> (tempfile::TempDir, Vec<(f64, f64)>, f64) {
     let dir = tempfile::tempdir().unwrap();
     let path = repo().join(case);
-    let dp = mps_fem::case::Case::load(&path).unwrap().dp();
+    let case = mps_fem::case::Case::load(&path).unwrap();
     assert_eq!(run_case(&path, dir.path(), edit), Outcome::Finished);
-    let sim = simulated_front(dir.path(), dp);
-    (dir, sim, dp)
+    // T = t sqrt(2g/L), Z = front / L (the column's back wall at x = 0).
+    let scale = mps_fem::front::Scale::from_case(&case).unwrap();
+    assert_eq!((scale.width, scale.origin), (L, 0.0));
+    let sim = mps_fem::front::dimensionless_series(dir.path(), &scale).unwrap();
+    (dir, sim, case.dp())
 }
 
 /// `dp` is the case's spacing: a fluid particle's centre stays inside the

@@ -49,39 +49,22 @@ fn wedge_deflection_follows_scolan_and_peak_pressures_table_1() {
     );
     assert!((at_end / peak_ref - 1.0).abs() < 0.15);
     assert!(rms < 0.10 * peak_ref);
-    // point,reference_MPa,dp0.01_MPa,dp0.01_err_pct,...
-    let text = std::fs::read_to_string(reference("paper_table1_wedge_peak_pressure.csv")).unwrap();
-    let table: Vec<(String, Vec<f64>)> = text
-        .lines()
-        .filter(|l| !l.starts_with('#') && !l.starts_with("point"))
-        .map(|l| {
-            let mut c = l.split(',');
-            let name = c.next().unwrap().to_owned();
-            (name, c.map(|x| x.parse().unwrap()).collect())
-        })
-        .collect();
+    // mps_fem::accuracy::wedge: what `mps-fem study --metric wedge` reports.
+    let case = mps_fem::case::Case::load(&repo().join("cases/wedge.toml")).unwrap();
+    let table = reference("paper_table1_wedge_peak_pressure.csv");
+    let peaks = mps_fem::accuracy::wedge(dir.path(), &case, table.parent().unwrap()).unwrap();
     let mut errors = Vec::new();
-    for (name, row) in &table {
-        let name = name.as_str();
-        let p = probe_series(dir.path(), name);
-        let from = if name == "A" { 2.3e-4 } else { 0.0 };
-        let raw = p
-            .iter()
-            .filter(|q| q.0 >= from && q.0 <= 2.2e-3)
-            .map(|q| q.1)
-            .fold(f64::MIN, f64::max);
-        let (peak, t) = windowed_peak(&p, 5e-5, from, 2.2e-3);
-        let err = peak / (1e6 * row[0]) - 1.0;
+    for p in &peaks {
         println!(
-            "{name}: peak {:.2} MPa at {:.3} ms (raw {:.2}) vs {:.2} MPa: {:+.1} % (paper at dp 0.01: {:.1} %)",
-            1e-6 * peak,
-            1e3 * t,
-            1e-6 * raw,
-            row[0],
-            100.0 * err,
-            row[2]
+            "{}: peak {:.2} MPa at {:.3} ms vs {:.2} MPa: {:+.1} % (paper at dp 0.01: {:.1} %)",
+            p.probe,
+            1e-6 * p.peak,
+            1e3 * p.time,
+            1e-6 * p.reference,
+            100.0 * p.error,
+            p.paper_error.unwrap()
         );
-        errors.push(err.abs());
+        errors.push(p.error.abs());
     }
     // ISSUE 5 GOAL MISSED: errors below the paper's at each dp (18.9,
     // 12.2, 6.6 % at dp 0.01). Measured: A +32 %, C +22 %, D +33 %; the

@@ -4,40 +4,14 @@
 
 mod common;
 use common::*;
-use mps_fem::gauges;
 use mps_fem::run::Outcome;
-use mps_fem::waves::{Law, Solitary, WaveMaker};
-
-/// The crest (height above still water, time) at a gauge: the largest
-/// elevation over the frames, refined by the parabola through it and its
-/// two neighbours (the frames are 0.05 s apart, about a fifth of the
-/// crest's passage).
-fn crest(series: &[(f64, f64)]) -> (f64, f64) {
-    let k = (0..series.len())
-        .max_by(|&a, &b| series[a].1.total_cmp(&series[b].1))
-        .unwrap();
-    if k == 0 || k + 1 == series.len() {
-        return (series[k].1, series[k].0);
-    }
-    let (t0, y0) = series[k - 1];
-    let (t1, y1) = series[k];
-    let (_, y2) = series[k + 1];
-    let h = t1 - t0;
-    let den = y0 - 2.0 * y1 + y2;
-    if den >= 0.0 {
-        return (y1, t1);
-    }
-    let s = 0.5 * (y0 - y2) / den;
-    (y1 - 0.25 * (y0 - y2) * s, t1 + s * h)
-}
 
 #[test]
 fn the_piston_makes_a_solitary_wave_that_crosses_the_tank() {
     let dir = tempfile::tempdir().unwrap();
     let case = repo().join("cases/solitary-wave.toml");
     assert_eq!(run_case(&case, dir.path(), |_| {}), Outcome::Finished);
-    let (a, h, dp) = (0.24, 0.4, 0.02);
-    let w = Solitary::new(a, h, 9.81);
+    let (a, h): (f64, f64) = (0.24, 0.4);
 
     // The stroke (Eq. 33) from the piston's travel in bodies.csv: the
     // issue asks for 1 %; the motion stops at tanh(3.8) = 0.999 of it.
@@ -51,31 +25,19 @@ fn the_piston_makes_a_solitary_wave_that_crosses_the_tank() {
     assert!((travel / s - 1.0).abs() < 0.01, "stroke {travel} vs {s}");
 
     // Gauges: `post gauges`' definition (mps_fem::gauges: the highest
-    // fluid particle within x +- dp, plus dp/2).
+    // fluid particle within x +- dp, plus dp/2), crests as `mps-fem study
+    // --metric crest` takes them (mps_fem::accuracy::crests: the largest
+    // elevation refined by a parabola, the frames being 0.05 s apart, about
+    // a fifth of the crest's passage).
     let fr = frames(dir.path());
-    let still = water_level(&fr[0], dp, &[(3.0, 5.0)]);
-    let face0 = 0.0;
-    let maker = WaveMaker {
-        body: 0,
-        law: Law::Solitary(w),
-        start_time: 0.0,
-        x0: rows[0][1],
-    };
+    let c = mps_fem::case::Case::load(&case).unwrap();
+    assert_eq!(mps_fem::accuracy::crest_stations(&c).unwrap(), [1.0, 5.5]);
     let mut crests = Vec::new();
-    for x in [1.0, 2.0, 3.0, 4.0, 5.5] {
-        let station = gauges::Station {
-            name: format!("x{x}"),
-            x,
-            y: None,
-        };
-        let series: Vec<(f64, f64)> = fr
-            .iter()
-            .map(|f| (f.time, gauges::elevation(f, &station, dp, dp) - still))
-            .collect();
-        let (eta, t) = crest(&series);
+    for k in mps_fem::accuracy::crests(&fr, &c, &[1.0, 2.0, 3.0, 4.0, 5.5]).unwrap() {
+        let (x, eta, t) = (k.x, k.height, k.time);
         // KdV arrival: the crest leaves the piston's mean position
         // (face + S/2) `lead` after the start and travels at c (Eq. 30).
-        let t_kdv = maker.crest_time(x, face0).unwrap();
+        let t_kdv = k.kdv_time.unwrap();
         println!(
             "gauge x = {x:.1} m: crest {eta:.4} m ({:+.1} % of A) at {t:.3} s, KdV {t_kdv:.3} s ({:+.2} %)",
             100.0 * (eta / a - 1.0),

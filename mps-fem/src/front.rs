@@ -102,6 +102,79 @@ pub fn series(
     })
 }
 
+/// (T, Z) of every whole frame of a run (frames that cannot be read are
+/// left out, as in [`series`]).
+pub fn dimensionless_series(run_dir: &Path, scale: &Scale) -> Result<Vec<(f64, f64)>, String> {
+    let s = series(run_dir, scale.dp, |_, _| {})?;
+    Ok(s.points
+        .iter()
+        .map(|&(t, x)| scale.dimensionless(t, x))
+        .collect())
+}
+
+/// The experiment's surge front (Koshizuka & Oka 1996, L = 0.146 m) in
+/// two digitizations in the shared reference folder: (name, file, the
+/// column of T).
+pub const REFERENCES: [(&str, &str); 2] = [
+    ("pysph", "koshizuka_oka1996_front_pysph.csv"),
+    ("dualsphysics", "koshizuka_oka1996_front_dualsphysics.csv"),
+];
+
+/// The span the front is compared over: T in (0, T_MAX] (the
+/// experiment's gate has lifted; later the surge reaches the far wall).
+pub const T_MAX: f64 = 2.5;
+
+/// A front's error against one digitization.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FrontError {
+    /// The digitization's name ([`REFERENCES`]).
+    pub reference: &'static str,
+    /// The largest and the mean relative error |Z - Z_ref| / Z_ref.
+    pub worst: f64,
+    pub mean: f64,
+    /// Reference points compared.
+    pub points: usize,
+}
+
+/// The relative error of a simulated front `sim` ((T, Z), T increasing)
+/// against each digitization in `reference_dir`, at its points with T in
+/// (0, [`T_MAX`]], the simulated Z interpolated linearly.
+pub fn errors(sim: &[(f64, f64)], reference_dir: &Path) -> Result<Vec<FrontError>, String> {
+    let mut out = Vec::new();
+    for (name, file) in REFERENCES {
+        let path = reference_dir.join(file);
+        let t = crate::table::Table::read(&path)?;
+        let (tt, zz) = (t.numbers("T")?, t.numbers("Z")?);
+        let mut errs = Vec::new();
+        for (&tr, &zr) in tt.iter().zip(zz) {
+            if tr <= 0.0 || tr > T_MAX {
+                continue;
+            }
+            let z = crate::accuracy::interp(sim, tr).ok_or_else(|| {
+                format!(
+                    "no simulated front at T = {tr} (the run's frames span T = {:.3} .. {:.3}): run to T >= {T_MAX}, t >= T_MAX sqrt(L / 2g)",
+                    sim.first().map_or(f64::NAN, |p| p.0),
+                    sim.last().map_or(f64::NAN, |p| p.0)
+                )
+            })?;
+            errs.push((z - zr).abs() / zr);
+        }
+        if errs.is_empty() {
+            return Err(format!(
+                "{}: no point with T in (0, {T_MAX}]",
+                path.display()
+            ));
+        }
+        out.push(FrontError {
+            reference: name,
+            worst: errs.iter().cloned().fold(0.0, f64::max),
+            mean: errs.iter().sum::<f64>() / errs.len() as f64,
+            points: errs.len(),
+        });
+    }
+    Ok(out)
+}
+
 /// The front as CSV: `t,front_m,T,Z`.
 pub fn csv(points: &[(f64, f64)], scale: &Scale) -> String {
     let mut s = String::from("t,front_m,T,Z\n");
@@ -140,5 +213,26 @@ mod tests {
         assert!((t - 0.1 * (2.0 * 9.81 / 0.146f64).sqrt()).abs() < 1e-12);
         assert!((z - 2.0).abs() < 1e-12);
         assert!(csv(&[(0.0, 0.146)], &s).starts_with("t,front_m,T,Z\n0.0"));
+    }
+
+    #[test]
+    fn front_errors_against_a_synthetic_reference() {
+        let dir = tempfile::tempdir().unwrap();
+        // Both digitizations: Z = 1 + T at T = 0, 1, 2, 3 (T = 0 and 3 are
+        // outside (0, 2.5] and must not count).
+        for (_, file) in REFERENCES {
+            std::fs::write(dir.path().join(file), "# test\nT,Z\n0,1\n1,2\n2,3\n3,4\n").unwrap();
+        }
+        // The simulated front 10 % ahead at T = 1, exact at T = 2.
+        let sim = [(0.0, 1.0), (1.0, 2.2), (2.0, 3.0), (2.6, 3.6)];
+        let e = errors(&sim, dir.path()).unwrap();
+        assert_eq!(e.len(), 2);
+        assert_eq!(e[0].points, 2);
+        assert!((e[0].worst - 0.1).abs() < 1e-12, "{e:?}");
+        assert!((e[0].mean - 0.05).abs() < 1e-12, "{e:?}");
+        // A run that stops before T = 2 cannot be compared.
+        let short = [(0.0, 1.0), (1.5, 2.5)];
+        let m = errors(&short, dir.path()).unwrap_err();
+        assert!(m.contains("T = 2"), "{m}");
     }
 }

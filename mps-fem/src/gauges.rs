@@ -49,6 +49,22 @@ pub fn elevation(f: &Frame, s: &Station, half_width: f64, dp: f64) -> f64 {
     }
 }
 
+/// The still-water level of a frame: the mean over the x ranges of the
+/// highest fluid particle per dp-wide column, plus dp/2 (the cell's top
+/// face; on the initial lattice, the fluid block's top exactly).
+pub fn still_level(f: &Frame, dp: f64, ranges: &[(f64, f64)]) -> f64 {
+    let up = f.dim - 1;
+    let mut tops = std::collections::BTreeMap::<i64, f64>::new();
+    for i in 0..f.kind.len() {
+        let x = f.pos[i][0];
+        if f.kind[i] == 0 && ranges.iter().any(|(a, b)| x > *a && x < *b) {
+            let e = tops.entry((x / dp).floor() as i64).or_insert(f64::MIN);
+            *e = e.max(f.pos[i][up]);
+        }
+    }
+    tops.values().sum::<f64>() / tops.len() as f64 + 0.5 * dp
+}
+
 /// Stations from `--x` (and `--y` in 3D, one per --x), named `x<X>`
 /// (3D: `x<X>_y<Y>`) as typed.
 pub fn stations(xs: &[String], ys: &[String], dim: usize) -> Result<Vec<Station>, PostError> {

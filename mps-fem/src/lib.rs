@@ -11,7 +11,10 @@
 //! value; [`case`] reads case files, [`scene`] makes their particles, [`run`]
 //! drives a run folder, [`frame`] and [`vtk`] write results, [`progress`]
 //! shows how far a long job is; [`table`] reads the CSV series back and
-//! [`front`] takes a dam break's surge front from the frames.
+//! [`front`] takes a dam break's surge front from the frames;
+//! [`accuracy`] measures a run's error against its reference and [`study`]
+//! runs a case at several resolutions and charts error against wall time;
+//! [`memory`] reads the process's peak memory.
 //!
 //! The structure (Section 2.2): [`beam`] elements (2D/3D, Euler-Bernoulli
 //! or Timoshenko, from a beam table) and [`hexahedron`] elements for
@@ -34,6 +37,7 @@
 //! Delta of Section 4.1) and [`motions`] (surge, heave, pitch) write time
 //! series.
 
+pub mod accuracy;
 pub mod beam;
 pub mod bench;
 pub mod block_sparse;
@@ -72,6 +76,7 @@ pub mod series;
 pub mod sparse;
 pub mod state;
 pub mod stl;
+pub mod study;
 pub mod surface;
 pub mod sweep;
 pub mod table;

@@ -15,7 +15,7 @@ use std::sync::Arc;
     name = "mps-fem",
     version,
     about = "MPS-FEM hydroelastic solver (Zhang, Zhao & Wan 2022): runs and checks cases",
-    after_help = "Examples:\n  mps-fem check cases/dam-break-2d.toml\n  mps-fem run cases/dam-break-2d.toml --out runs/db2d\n  mps-fem run cases/dam-break-2d.toml --out runs/db2d-fine --dp 0.002 --threads 2\n  mps-fem run cases/dam-break-2d.toml --out runs/db2d --checkpoint-every 500\n  mps-fem resume runs/db2d\n  mps-fem bench"
+    after_help = "Examples:\n  mps-fem check cases/dam-break-2d.toml\n  mps-fem run cases/dam-break-2d.toml --out runs/db2d\n  mps-fem run cases/dam-break-2d.toml --out runs/db2d-fine --dp 0.002 --threads 2\n  mps-fem run cases/dam-break-2d.toml --out runs/db2d --checkpoint-every 500\n  mps-fem resume runs/db2d\n  mps-fem study cases/dam-break-2d.toml --out runs/study --dp 0.0073,0.00487,0.00365\n  mps-fem bench"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -56,6 +56,38 @@ enum Command {
         #[command(flatten)]
         going: Going,
     },
+    /// Speed against accuracy: run a case at every combination of the given dp, PPE tolerances and Courant numbers (each run a child `mps-fem run` into OUT/<label>), then OUT/study.csv (error against the case's reference, wall time, particles, peak memory per run) and OUT/study.png (error against wall time).
+    #[command(after_help = STUDY_HELP)]
+    Study {
+        case: PathBuf,
+        /// The study folder (created): a run folder per run, study.csv, study.png.
+        #[arg(long, short)]
+        out: PathBuf,
+        /// Particle spacings (m), comma-separated (default: the case's).
+        #[arg(long, value_name = "DP,DP,...")]
+        dp: Option<String>,
+        /// PPE relative tolerances, comma-separated (default: the case's mps.ppe_tolerance).
+        #[arg(long, value_name = "TOL,...")]
+        ppe_tolerance: Option<String>,
+        /// Courant numbers, comma-separated: an adaptive step at each (default: the case's step).
+        #[arg(long, value_name = "C,...")]
+        courant: Option<String>,
+        /// Override simulation.end_time (s) of every run.
+        #[arg(long)]
+        end: Option<f64>,
+        /// Worker threads of each run (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// The error: front, plate, wedge or crest (default: the one that fits the case).
+        #[arg(long)]
+        metric: Option<String>,
+        /// The shared reference folder (default: shared/reference beside an ancestor of the case file or of the working directory).
+        #[arg(long, value_name = "DIR")]
+        reference_dir: Option<PathBuf>,
+        /// No progress lines on stderr.
+        #[arg(long, short)]
+        quiet: bool,
+    },
     /// Benchmark the fluid step on 2D and 3D scenes of 1e4 and 1e5 particles, then the structural step.
     Bench {
         /// Also 1e6 particles (minutes, several GiB).
@@ -78,6 +110,28 @@ enum Command {
         scene: Option<Vec<usize>>,
     },
 }
+
+const STUDY_HELP: &str = "\
+Examples:
+  mps-fem study cases/dam-break-2d.toml --out runs/study-db --dp 0.0073,0.00487,0.00365
+  mps-fem study cases/dam-break-2d.toml --out runs/study-tol --dp 0.0073 --ppe-tolerance 1e-7,1e-5 --courant 0.2,0.3
+  mps-fem study cases/wedge.toml --out runs/study-wedge --dp 0.01,0.008 --threads 2
+  mps-fem study cases/hydrostatic-plate.toml --out runs/study-plate --dp 0.04,0.02 --metric plate
+
+Metrics (errors in percent, magnitudes):
+  front  dam break (no bodies): surge front, worst and mean over T in (0, 2.5] against
+         Koshizuka & Oka (pysph and DualSPHysics digitizations in the reference folder)
+  plate  a fixed beam with node `mid` under still water: mid-span deflection against
+         -g (rho H + rho_s A) L^4 / (384 E I) and the pressure on it against rho g H,
+         means over the last 30 % of the run
+  wedge  a body with pressure probes A, C, D: peak pressures (50 us average, t <= 2.2 ms)
+         against Table 1 (paper_table1_wedge_peak_pressure.csv), with the paper's own
+         errors at the same dp where the table has them
+  crest  a solitary [wave_maker]: crest height 1 m from the piston and 0.5 m before the
+         damping zone, and the arrival there, against KdV
+Runs are labelled by their values (dp0.0073_tol1e-7_c0.2); a run given --ppe-tolerance or
+--courant runs an edited copy of the case, OUT/<label>.toml. A failed run is a row with
+its status; the study then exits 1. The chart needs `post` beside mps-fem.";
 
 /// The options `run` and `resume` share.
 #[derive(clap::Args)]
@@ -407,6 +461,160 @@ fn resume_case<const D: usize>(
     report(run::resume(&mut sim, dir, &opts, header), &sim, dir, quiet)
 }
 
+/// `mps-fem study`: check everything, run every point, write the table
+/// and the chart.
+#[allow(clippy::too_many_arguments)]
+fn study(
+    case_path: &Path,
+    out: &Path,
+    [dp, tol, courant]: [Option<String>; 3],
+    end: Option<f64>,
+    threads: Option<usize>,
+    metric: Option<&str>,
+    reference_dir: Option<PathBuf>,
+    quiet: bool,
+) -> ExitCode {
+    use mps_fem::accuracy::Metric;
+    use mps_fem::study;
+    let bad = |m: String| {
+        eprintln!("error: {m}");
+        ExitCode::from(2)
+    };
+    let list =
+        |o: &str, v: &Option<String>| v.as_deref().map(|s| study::parse_list(o, s)).transpose();
+    let sweep = match (
+        list("--dp", &dp),
+        list("--ppe-tolerance", &tol),
+        list("--courant", &courant),
+    ) {
+        (Ok(dp), Ok(ppe_tolerance), Ok(courant)) => study::Sweep {
+            dp,
+            ppe_tolerance,
+            courant,
+        },
+        (Err(e), _, _) | (_, Err(e), _) | (_, _, Err(e)) => return bad(e),
+    };
+    if end.is_some_and(|t| !(t.is_finite() && t > 0.0)) {
+        return bad(format!(
+            "--end {}: give a positive time in seconds",
+            end.unwrap_or_default()
+        ));
+    }
+    if threads == Some(0) {
+        return bad("--threads 0: give a whole number >= 1".into());
+    }
+    let case = match Case::load(case_path) {
+        Ok(c) => c,
+        Err(e) => return bad(e.to_string()),
+    };
+    let metric = match metric
+        .map(str::parse::<Metric>)
+        .unwrap_or_else(|| Metric::infer(&case))
+    {
+        Ok(m) => m,
+        Err(e) => return bad(e),
+    };
+    if let Err(e) = metric.fits(&case) {
+        return bad(format!(
+            "{e}; the metrics are {}",
+            mps_fem::accuracy::METRIC_NAMES
+        ));
+    }
+    let reference = match reference_dir.or_else(|| study::default_reference(case_path)) {
+        Some(d) if d.is_dir() || !metric.needs_reference() => d,
+        Some(d) => return bad(format!("--reference-dir {}: not a folder", d.display())),
+        None if !metric.needs_reference() => PathBuf::new(),
+        None => {
+            return bad(format!(
+                "no shared/reference folder found beside {} or the working directory: give --reference-dir DIR (the folder of {})",
+                case_path.display(),
+                mps_fem::front::REFERENCES[0].1
+            ))
+        }
+    };
+    let points = match study::points(&case, case_path, &sweep, end) {
+        Ok(p) => p,
+        Err(e) => return bad(e),
+    };
+    for p in &points {
+        let dir = out.join(&p.label);
+        if dir.join("summary.json").exists() || dir.join("frames").exists() {
+            return bad(format!(
+                "{} already holds a run; give another --out folder or remove it",
+                dir.display()
+            ));
+        }
+    }
+    if let Err(e) = std::fs::create_dir_all(out) {
+        eprintln!("error: {}: cannot create: {e}", out.display());
+        return ExitCode::from(1);
+    }
+    let exe = match std::env::current_exe() {
+        Ok(e) => e,
+        Err(e) => {
+            eprintln!("error: cannot find this program to run the cases: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let opts = study::Options {
+        exe,
+        case_path: case_path.to_owned(),
+        out: out.to_owned(),
+        threads,
+        metric,
+        reference,
+    };
+    if !quiet {
+        eprintln!(
+            "study: {} runs of {} into {}, metric {}",
+            points.len(),
+            case_path.display(),
+            out.display(),
+            metric.name()
+        );
+    }
+    let mut rows = Vec::new();
+    let csv = out.join("study.csv");
+    for (k, p) in points.iter().enumerate() {
+        let row = study::run_point(p, &opts);
+        if !quiet {
+            eprintln!("{}", study::progress_line(k, points.len(), &row, metric));
+        }
+        rows.push(row);
+        // Written after every run: a study cut short keeps what it has.
+        let lines: Vec<String> = rows.iter().map(study::csv_row).collect();
+        if let Err(e) = mps_fem::series::write_csv(&csv, &study::header(metric), &lines) {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+    }
+    print!("{}", study::markdown(&rows, metric));
+    let failed = rows.iter().filter(|r| r.failed).count();
+    let title = format!("{}: error against wall time", case_path.display());
+    let chart = study::chart(&opts, &title);
+    if !quiet {
+        match &chart {
+            Ok(png) => eprintln!("wrote {} and {}", csv.display(), png.display()),
+            Err(_) => eprintln!("wrote {}", csv.display()),
+        }
+    }
+    if let Err(e) = &chart {
+        eprintln!("error: {} not drawn: {e}", out.join("study.png").display());
+    }
+    if failed > 0 {
+        eprintln!(
+            "error: {failed} of {} runs failed (see the status column of {})",
+            rows.len(),
+            csv.display()
+        );
+    }
+    if failed > 0 || chart.is_err() {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
@@ -476,6 +684,27 @@ fn main() -> ExitCode {
             };
             resume(&dir, &o, threads, quiet)
         }
+        Command::Study {
+            case,
+            out,
+            dp,
+            ppe_tolerance,
+            courant,
+            end,
+            threads,
+            metric,
+            reference_dir,
+            quiet,
+        } => study(
+            &case,
+            &out,
+            [dp, ppe_tolerance, courant],
+            end,
+            threads,
+            metric.as_deref(),
+            reference_dir,
+            quiet,
+        ),
         Command::Bench {
             large,
             threads,

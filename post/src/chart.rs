@@ -11,6 +11,7 @@
 use mps_fem::table::{self, Column, Table};
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::{Path, PathBuf};
 use std::sync::Once;
 
@@ -36,6 +37,9 @@ pub struct Series {
     pub reference: bool,
     /// Unit of the values (for the default y label).
     pub unit: Option<String>,
+    /// One text per point (`--labels`): the series is drawn as labelled
+    /// markers, not a line. Empty: no labels.
+    pub point_labels: Vec<String>,
 }
 
 /// Where the legend goes.
@@ -244,6 +248,8 @@ pub struct Request<'a> {
     pub wheres: &'a [Where],
     pub references: &'a [ReferenceSpec],
     pub marks: &'a [Mark],
+    /// A column whose value labels each point (a scatter of runs).
+    pub labels: Option<&'a str>,
 }
 
 /// The series of a request and the default axis labels (x, y).
@@ -301,12 +307,25 @@ pub fn series(req: &Request) -> Result<(Vec<Series>, String, String), String> {
                 csv.display()
             ));
         }
-        // Long format: one line per value of each text column left.
+        // Long format: one line per value of each text column left
+        // (with --labels the rows are points of one series each column).
         let split: Vec<usize> = texts
             .iter()
             .cloned()
-            .filter(|&j| t.distinct(j).len() > 1)
+            .filter(|&j| req.labels.is_none() && t.distinct(j).len() > 1)
             .collect();
+        let texts_of = |name: &str| -> Result<Vec<String>, String> {
+            match t.index(name).map(|j| &t.columns[j]) {
+                Some(Column::Text(v)) => Ok(v.clone()),
+                Some(Column::Numbers(v)) => Ok(v.iter().map(|x| x.to_string()).collect()),
+                None => Err(format!(
+                    "{}: no column `{name}` for --labels; columns: {}",
+                    csv.display(),
+                    t.names.join(", ")
+                )),
+            }
+        };
+        let point_text = req.labels.map(texts_of).transpose()?;
         let groups = groups(&t, &split);
         for c in &columns {
             let (ys, unit) = si_values(&t, &c.name)?;
@@ -325,16 +344,19 @@ pub fn series(req: &Request) -> Result<(Vec<Series>, String, String), String> {
                 if several {
                     label = format!("{}: {label}", short(csv));
                 }
-                let points = rows
+                let kept: Vec<usize> = rows
                     .iter()
-                    .map(|&i| (xs[i], c.factor * ys[i]))
-                    .filter(|p| p.0.is_finite() && p.1.is_finite())
+                    .cloned()
+                    .filter(|&i| xs[i].is_finite() && (c.factor * ys[i]).is_finite())
                     .collect();
                 out.push(Series {
                     label,
-                    points,
+                    points: kept.iter().map(|&i| (xs[i], c.factor * ys[i])).collect(),
                     reference: false,
                     unit: unit.clone(),
+                    point_labels: point_text
+                        .as_ref()
+                        .map_or(Vec::new(), |v| kept.iter().map(|&i| v[i].clone()).collect()),
                 });
             }
         }
@@ -354,6 +376,7 @@ pub fn series(req: &Request) -> Result<(Vec<Series>, String, String), String> {
             points: vec![(m.x, m.y)],
             reference: true,
             unit: None,
+            point_labels: Vec::new(),
         });
     }
     let y_label = if let [(file, name, label)] = y_names.as_slice() {
@@ -486,6 +509,7 @@ fn reference_series(
         points,
         reference: true,
         unit,
+        point_labels: Vec::new(),
     })
 }
 
@@ -549,7 +573,12 @@ fn ranges(c: &Chart) -> Result<(Range, Range), String> {
         };
         (a - d, b + d)
     };
-    Ok((pad(x0, x1), pad(y0, y1)))
+    let (xr, mut yr) = (pad(x0, x1), pad(y0, y1));
+    if c.series.iter().any(|s| !s.point_labels.is_empty()) {
+        // Labelled points: room above them for the legend.
+        yr.1 += 0.4 * (yr.1 - yr.0);
+    }
+    Ok((xr, yr))
 }
 
 /// A tick label: plain decimals from 1e-3 to 1e5, else `2.5e7`.
@@ -626,8 +655,38 @@ where
         .draw()
         .map_err(e)?;
     let (mut kd, mut kr) = (0, 0);
+    // Only the first labelled series carries the texts: the points of one
+    // row share x, their labels would stack.
+    let mut labelled = false;
     for s in &c.series {
-        if s.reference {
+        if !s.reference && !s.point_labels.is_empty() {
+            let col = DATA[kd % DATA.len()];
+            kd += 1;
+            let show = !labelled;
+            labelled = true;
+            let font = (FAMILY, 13).into_font().color(&RGBColor(40, 40, 40));
+            let mid = 0.5 * (x0 + x1);
+            chart
+                .draw_series(s.points.iter().zip(&s.point_labels).map(|(p, l)| {
+                    // Right of the point in the left half, left of it in
+                    // the right half: inside the axes.
+                    let (pos, dx) = if p.0 <= mid {
+                        (Pos::new(HPos::Left, VPos::Bottom), 7)
+                    } else {
+                        (Pos::new(HPos::Right, VPos::Bottom), -7)
+                    };
+                    EmptyElement::at(*p)
+                        + Circle::new((0, 0), 5, col.filled())
+                        + Text::new(
+                            if show { l.clone() } else { String::new() },
+                            (dx, -4),
+                            font.clone().pos(pos),
+                        )
+                }))
+                .map_err(e)?
+                .label(&s.label)
+                .legend(move |(x, y)| Circle::new((x + 10, y), 5, col.filled()));
+        } else if s.reference {
             let col = REFERENCE[kr % REFERENCE.len()];
             let shape = kr % 3;
             kr += 1;

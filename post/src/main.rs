@@ -162,6 +162,9 @@ enum Command {
         /// A reference point X,Y[=LABEL] (a published peak); repeatable.
         #[arg(long, allow_hyphen_values = true)]
         mark: Vec<Mark>,
+        /// Draw each charted column as points, each labelled with its row's value of COLUMN (a scatter of runs, e.g. `mps-fem study`'s study.csv: --x wall_s --labels label).
+        #[arg(long, value_name = "COLUMN")]
+        labels: Option<String>,
         /// Title (default: the CSV paths).
         #[arg(long)]
         title: Option<String>,
@@ -256,6 +259,7 @@ const CHART_HELP: &str = "Examples:
   post chart runs/obst/nodes.csv --where node=tip --columns 'uy*-1=tip dx' \\
       --reference ../shared/reference/damimpact_elastic_plate_tip_x_sun2019_mpsdem.csv
   post chart runs/hydro/probes.csv --hline '735.75=rho g h, quarter depth' -o p.svg
+  post chart runs/study/study.csv --x wall_s --columns deflection_err_pct --labels label
 Units: a column named with its unit (`p (kPa)`, `time_s`, `pressure_1e7Pa`) is
 converted to SI; the run folder's own columns have the units of the run-folder
 contract (t s, probes Pa, ux/uy m, theta rad, fx N).";
@@ -377,6 +381,7 @@ fn main() -> ExitCode {
             reference,
             hline,
             mark,
+            labels,
             title,
             x_label,
             y_label,
@@ -396,6 +401,7 @@ fn main() -> ExitCode {
                 wheres: &wheres,
                 references: &reference,
                 marks: &mark,
+                labels: labels.as_deref(),
             };
             let (series, xl, yl) = match chart::series(&req) {
                 Ok(s) => s,
@@ -523,6 +529,7 @@ fn main() -> ExitCode {
                 wheres: &[],
                 references: &reference,
                 marks: &[],
+                labels: None,
             };
             let series = match chart::series(&req) {
                 Ok((s, _, _)) => s,

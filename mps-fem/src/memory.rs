@@ -1,0 +1,36 @@
+//! The process's own memory, from /proc (Linux): the peak resident set
+//! (VmHWM) that `summary.json` and `mps-fem bench` report. Elsewhere
+//! (no /proc) the figures are None.
+
+/// The peak resident set of this process so far (bytes): VmHWM of
+/// /proc/self/status; None where /proc is missing.
+pub fn peak_resident_bytes() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// Resets the peak resident set to the current one (clear_refs 5), so
+/// that a later [`peak_resident_bytes`] measures from here; a no-op where
+/// /proc is missing or read-only.
+pub fn reset_peak() {
+    let _ = std::fs::write("/proc/self/clear_refs", "5");
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_peak_is_at_least_what_this_process_holds() {
+        if let Some(before) = super::peak_resident_bytes() {
+            // 64 MiB, every page touched: resident.
+            let mut v = vec![0u8; 64 << 20];
+            for i in (0..v.len()).step_by(4096) {
+                v[i] = 1;
+            }
+            std::hint::black_box(&v);
+            let after = super::peak_resident_bytes().unwrap();
+            assert!(after >= before && after >= 64 << 20, "{after}");
+        }
+    }
+}
