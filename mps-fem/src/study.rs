@@ -222,6 +222,15 @@ fn one_line(s: &str) -> String {
         .replace(',', ";")
 }
 
+/// At most `n` characters of a status (tables and progress lines).
+pub fn short(s: &str, n: usize) -> String {
+    if s.chars().count() <= n {
+        s.to_owned()
+    } else {
+        s.chars().take(n).collect::<String>() + "..."
+    }
+}
+
 /// Runs one point as a child process into OUT/<label> and measures it.
 pub fn run_point(p: &Point, o: &Options) -> Row {
     let dir = o.out.join(&p.label);
@@ -287,7 +296,7 @@ pub fn run_point(p: &Point, o: &Options) -> Row {
     if !done.status.success() {
         let why = stderr
             .lines()
-            .find(|l| l.starts_with("error:"))
+            .find_map(|l| l.strip_prefix("error: "))
             .or_else(|| stderr.lines().rev().find(|l| !l.trim().is_empty()))
             .unwrap_or("no message");
         row.status = one_line(&match done.status.code() {
@@ -376,7 +385,7 @@ pub fn markdown(rows: &[Row], metric: Metric) -> String {
             num(r.wall_s, 1),
             r.peak_memory_bytes
                 .map_or("-".into(), |b| format!("{:.0}", b as f64 / 1048576.0)),
-            r.status
+            short(&r.status, 60)
         ));
         for e in &r.errors {
             s.push_str(&format!(" {} |", num(*e, 1)));
@@ -397,10 +406,9 @@ pub fn progress_line(k: usize, n: usize, r: &Row, metric: Metric) -> String {
         .collect::<Vec<_>>()
         .join(", ");
     format!(
-        "study [{}/{n}] {}: {} in {:.1} s{}{}",
+        "study [{}/{n}] {}: {:.1} s{}{}; {}",
         k + 1,
         r.label,
-        r.status,
         r.wall_s,
         r.peak_memory_bytes.map_or(String::new(), |b| format!(
             ", {:.0} MiB",
@@ -410,7 +418,8 @@ pub fn progress_line(k: usize, n: usize, r: &Row, metric: Metric) -> String {
             String::new()
         } else {
             format!("; {errs}")
-        }
+        },
+        short(&r.status, 200)
     )
 }
 
