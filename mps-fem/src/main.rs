@@ -59,6 +59,7 @@ enum Command {
     /// Speed against accuracy: run a case at every combination of the given dp, PPE tolerances and Courant numbers (each run a child `mps-fem run` into OUT/<label>), then OUT/study.csv (error against the case's reference, wall time, particles, peak memory per run) and OUT/study.png (error against wall time).
     #[command(after_help = STUDY_HELP)]
     Study {
+        /// The case file (TOML).
         case: PathBuf,
         /// The study folder (created): a run folder per run, study.csv, study.png.
         #[arg(long, short)]
@@ -590,7 +591,8 @@ fn study(
     }
     print!("{}", study::markdown(&rows, metric));
     let failed = rows.iter().filter(|r| r.failed).count();
-    let title = format!("{}: error against wall time", case_path.display());
+    let name = case_path.file_name().unwrap_or(case_path.as_os_str());
+    let title = format!("{}: error against wall time", name.to_string_lossy());
     let chart = study::chart(&opts, &title);
     if !quiet {
         match &chart {

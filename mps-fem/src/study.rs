@@ -313,6 +313,21 @@ pub fn run_point(p: &Point, o: &Options) -> Row {
                 .and_then(|s| s["status"].as_str().map(one_line))
                 .unwrap_or_else(|| "finished".into());
             row.failed = row.status != "finished";
+            // The solver's warnings (too thin a boundary at this dp, ...)
+            // go to log.txt: counted, the first quoted.
+            let log = std::fs::read_to_string(dir.join("log.txt")).unwrap_or_default();
+            let warnings: Vec<&str> = log
+                .lines()
+                .filter_map(|l| l.strip_prefix("warning: "))
+                .collect();
+            if let Some(first) = warnings.first() {
+                row.status = one_line(&format!(
+                    "{}; {} warning{} in log.txt: {first}",
+                    row.status,
+                    warnings.len(),
+                    if warnings.len() > 1 { "s" } else { "" }
+                ));
+            }
         }
         Err(e) => row.status = one_line(&format!("metric {}: {e}", o.metric.name())),
     }
