@@ -2,9 +2,11 @@
 # Speed against accuracy (issue 8): the four studies of cases/README.md in
 # one command, each with `mps-fem study` into OUT/<study>/ (study.csv,
 # study.png, a run folder per run), the Markdown tables on stdout.
-# Usage: bash cases/study.sh OUT [--quick]
+# Usage: bash cases/study.sh OUT [--quick] [--update]
 #   --quick: the cheap points only (dam break, plate, solitary wave at
 #   their two coarsest dp, the wedge at 0.01): about 2 CPU-minutes.
+#   --update: also copy each study.png to cases/study/<study>.png (the
+#   charts cases/README.md shows).
 # Without it the wedge also runs at 0.008 (about 2-4 minutes on 1 thread);
 # the paper's dp 0.004 (about half an hour) only with STUDY_WEDGE_FINE=1.
 # Binaries: $MPS_FEM_BIN (a folder holding mps-fem and post), else
@@ -12,8 +14,17 @@
 # threads (default 1: wall times comparable across the table), niced.
 set -uo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
-out="${1:?usage: bash cases/study.sh OUT [--quick]}"
-quick="${2:-}"
+out="${1:?usage: bash cases/study.sh OUT [--quick] [--update]}"
+shift
+quick=""
+update=""
+for a in "$@"; do
+  case "$a" in
+    --quick) quick="--quick" ;;
+    --update) update=1 ;;
+    *) echo "error: $a: give --quick or --update" >&2; exit 2 ;;
+  esac
+done
 bin="${MPS_FEM_BIN:-${CARGO_TARGET_DIR:-$here/../target}/release}"
 exe="$bin/mps-fem"
 [ -x "$exe" ] && [ -x "$bin/post" ] || {
@@ -33,6 +44,10 @@ study() {
   echo
   if ! nice -n 10 "$exe" study "$here/$case" --out "$out/$name" --threads "$threads" "$@"; then
     failed=$((failed + 1))
+  fi
+  if [ -n "$update" ] && [ -e "$out/$name/study.png" ]; then
+    mkdir -p "$here/study"
+    cp "$out/$name/study.png" "$here/study/$name.png"
   fi
   echo
 }
