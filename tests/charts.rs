@@ -145,6 +145,53 @@ fn long_format_splits_by_node_or_keeps_the_where() {
     assert!(stderr(&o).contains("values: tip, mid"), "{}", stderr(&o));
 }
 
+/// `--labels`: a scatter of runs (`mps-fem study`'s study.csv), each
+/// point labelled with its row's label, the NaN row (a failed run) left
+/// out, the text columns not splitting the series.
+#[test]
+fn labelled_points_name_each_run_and_skip_the_failed_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("study.csv");
+    std::fs::write(
+        &p,
+        "label,wall_s,status,err_pct\nrunA,1.5,finished,12.5\nrunB,4.0,finished,8.0\nrunC,NaN,exit 1: blew up,NaN\n",
+    )
+    .unwrap();
+    let out = dir.path().join("s.svg");
+    let o = post(&[
+        "chart",
+        p.to_str().unwrap(),
+        "--x",
+        "wall_s",
+        "--columns",
+        "err_pct=error",
+        "--labels",
+        "label",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let svg = std::fs::read_to_string(&out).unwrap();
+    assert!(svg.contains("runA") && svg.contains("runB"), "labels");
+    assert!(!svg.contains("runC"), "the failed run has no point");
+    // One series (not one per status): "error" as the y label and one
+    // legend entry; two points and the legend's marker.
+    assert_eq!(svg.matches("\nerror\n").count(), 2, "{svg}");
+    assert_eq!(svg.matches("<circle").count(), 3, "{svg}");
+    fails(
+        &[
+            "chart",
+            p.to_str().unwrap(),
+            "--x",
+            "wall_s",
+            "--labels",
+            "name",
+        ],
+        2,
+        "no column `name` for --labels; columns: label, wall_s, status, err_pct",
+    );
+}
+
 /// Runs post expecting exit `code` and a one-line message holding `needle`.
 fn fails(args: &[&str], code: i32, needle: &str) {
     let o = post(args);
