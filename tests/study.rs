@@ -149,6 +149,11 @@ fn refused(args: &[&str], expect: &[&str]) {
 
 #[test]
 fn bad_metrics_lists_and_folders_exit_2_naming_the_option() {
+    let help = study(&[os("--help")]);
+    let text = String::from_utf8_lossy(&help.stdout);
+    for s in ["Examples:", "--metric", "front", "crest", "--ppe-tolerance"] {
+        assert!(text.contains(s), "`{s}` not in --help");
+    }
     refused(
         &["--dp", "0.0146", "--metric", "speed"],
         &["--metric speed", "front, plate, wedge, crest"],
