@@ -464,92 +464,8 @@ fn resume_case<const D: usize>(
 
 /// `mps-fem study`: check everything, run every point, write the table
 /// and the chart.
-#[allow(clippy::too_many_arguments)]
-fn study(
-    case_path: &Path,
-    out: &Path,
-    [dp, tol, courant]: [Option<String>; 3],
-    end: Option<f64>,
-    threads: Option<usize>,
-    metric: Option<&str>,
-    reference_dir: Option<PathBuf>,
-    quiet: bool,
-) -> ExitCode {
-    use mps_fem::accuracy::Metric;
+fn study(req: &mps_fem::study::Request, quiet: bool) -> ExitCode {
     use mps_fem::study;
-    let bad = |m: String| {
-        eprintln!("error: {m}");
-        ExitCode::from(2)
-    };
-    let list =
-        |o: &str, v: &Option<String>| v.as_deref().map(|s| study::parse_list(o, s)).transpose();
-    let sweep = match (
-        list("--dp", &dp),
-        list("--ppe-tolerance", &tol),
-        list("--courant", &courant),
-    ) {
-        (Ok(dp), Ok(ppe_tolerance), Ok(courant)) => study::Sweep {
-            dp,
-            ppe_tolerance,
-            courant,
-        },
-        (Err(e), _, _) | (_, Err(e), _) | (_, _, Err(e)) => return bad(e),
-    };
-    if end.is_some_and(|t| !(t.is_finite() && t > 0.0)) {
-        return bad(format!(
-            "--end {}: give a positive time in seconds",
-            end.unwrap_or_default()
-        ));
-    }
-    if threads == Some(0) {
-        return bad("--threads 0: give a whole number >= 1".into());
-    }
-    let case = match Case::load(case_path) {
-        Ok(c) => c,
-        Err(e) => return bad(e.to_string()),
-    };
-    let metric = match metric
-        .map(str::parse::<Metric>)
-        .unwrap_or_else(|| Metric::infer(&case))
-    {
-        Ok(m) => m,
-        Err(e) => return bad(e),
-    };
-    if let Err(e) = metric.fits(&case) {
-        return bad(format!(
-            "{e}; the metrics are {}",
-            mps_fem::accuracy::METRIC_NAMES
-        ));
-    }
-    let reference = match reference_dir.or_else(|| study::default_reference(case_path)) {
-        Some(d) if d.is_dir() || !metric.needs_reference() => d,
-        Some(d) => return bad(format!("--reference-dir {}: not a folder", d.display())),
-        None if !metric.needs_reference() => PathBuf::new(),
-        None => {
-            return bad(format!(
-                "no shared/reference folder found beside {} or the working directory: give --reference-dir DIR (the folder of {})",
-                case_path.display(),
-                mps_fem::front::REFERENCES[0].1
-            ))
-        }
-    };
-    let points = match study::points(&case, case_path, &sweep, end) {
-        Ok(p) => p,
-        Err(e) => return bad(e),
-    };
-    for p in &points {
-        let dir = out.join(&p.label);
-        if dir.join("summary.json").exists() || dir.join("frames").exists() {
-            return bad(format!(
-                "{} already holds a run; give another --out folder or remove it",
-                dir.display()
-            ));
-        }
-    }
-    if let Err(e) = std::fs::create_dir_all(out) {
-        eprintln!("error: {}: cannot create: {e}", out.display());
-        return ExitCode::from(1);
-    }
     let exe = match std::env::current_exe() {
         Ok(e) => e,
         Err(e) => {
@@ -557,52 +473,45 @@ fn study(
             return ExitCode::from(1);
         }
     };
-    let opts = study::Options {
-        exe,
-        case_path: case_path.to_owned(),
-        out: out.to_owned(),
-        threads,
-        metric,
-        reference,
+    let (points, opts) = match study::prepare(req, exe) {
+        Ok(v) => v,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
     };
     if !quiet {
         eprintln!(
             "study: {} runs of {} into {}, metric {}",
             points.len(),
-            case_path.display(),
-            out.display(),
-            metric.name()
+            req.case_path.display(),
+            req.out.display(),
+            opts.metric.name()
         );
     }
-    let mut rows = Vec::new();
-    let csv = out.join("study.csv");
-    for (k, p) in points.iter().enumerate() {
-        let row = study::run_point(p, &opts);
+    let rows = match study::run_all(&points, &opts, |k, n, row| {
         if !quiet {
-            eprintln!("{}", study::progress_line(k, points.len(), &row, metric));
+            eprintln!("{}", study::progress_line(k, n, row, opts.metric));
         }
-        rows.push(row);
-        // Written after every run: a study cut short keeps what it has.
-        let lines: Vec<String> = rows.iter().map(study::csv_row).collect();
-        if let Err(e) = mps_fem::series::write_csv(&csv, &study::header(metric), &lines) {
+    }) {
+        Ok(r) => r,
+        Err(e) => {
             eprintln!("error: {e}");
             return ExitCode::from(1);
         }
+    };
+    print!("{}", study::markdown(&rows, opts.metric));
+    let csv = req.out.join("study.csv");
+    let chart = study::chart(&opts);
+    match &chart {
+        Ok(png) if !quiet => eprintln!("wrote {} and {}", csv.display(), png.display()),
+        Ok(_) => {}
+        Err(e) => eprintln!(
+            "error: {} not drawn: {e}",
+            req.out.join("study.png").display()
+        ),
     }
-    print!("{}", study::markdown(&rows, metric));
     let failed = rows.iter().filter(|r| r.failed).count();
-    let name = case_path.file_name().unwrap_or(case_path.as_os_str());
-    let title = format!("{}: error against wall time", name.to_string_lossy());
-    let chart = study::chart(&opts, &title);
-    if !quiet {
-        match &chart {
-            Ok(png) => eprintln!("wrote {} and {}", csv.display(), png.display()),
-            Err(_) => eprintln!("wrote {}", csv.display()),
-        }
-    }
-    if let Err(e) = &chart {
-        eprintln!("error: {} not drawn: {e}", out.join("study.png").display());
-    }
     if failed > 0 {
         eprintln!(
             "error: {failed} of {} runs failed (see the status column of {})",
@@ -698,13 +607,17 @@ fn main() -> ExitCode {
             reference_dir,
             quiet,
         } => study(
-            &case,
-            &out,
-            [dp, ppe_tolerance, courant],
-            end,
-            threads,
-            metric.as_deref(),
-            reference_dir,
+            &mps_fem::study::Request {
+                case_path: &case,
+                out: &out,
+                dp: dp.as_deref(),
+                ppe_tolerance: ppe_tolerance.as_deref(),
+                courant: courant.as_deref(),
+                end,
+                threads,
+                metric: metric.as_deref(),
+                reference_dir: reference_dir.as_deref(),
+            },
             quiet,
         ),
         Command::Bench {

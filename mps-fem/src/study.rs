@@ -194,6 +194,105 @@ pub struct Options {
     pub reference: PathBuf,
 }
 
+/// What the command line asked for, as typed.
+#[derive(Clone, Debug)]
+pub struct Request<'a> {
+    pub case_path: &'a Path,
+    pub out: &'a Path,
+    /// The lists (`0.0073,0.00487`) of --dp, --ppe-tolerance, --courant.
+    pub dp: Option<&'a str>,
+    pub ppe_tolerance: Option<&'a str>,
+    pub courant: Option<&'a str>,
+    pub end: Option<f64>,
+    pub threads: Option<usize>,
+    pub metric: Option<&'a str>,
+    pub reference_dir: Option<&'a Path>,
+}
+
+/// Checks a request before anything runs: the lists, the case, the
+/// metric (given or inferred) and whether it fits, the reference folder,
+/// every point's edited case, and run folders already there. Err is bad
+/// input (exit code 2), naming the option. `exe` runs the points.
+pub fn prepare(req: &Request, exe: PathBuf) -> Result<(Vec<Point>, Options), String> {
+    let list = |o: &str, v: Option<&str>| v.map(|s| parse_list(o, s)).transpose();
+    let sweep = Sweep {
+        dp: list("--dp", req.dp)?,
+        ppe_tolerance: list("--ppe-tolerance", req.ppe_tolerance)?,
+        courant: list("--courant", req.courant)?,
+    };
+    if let Some(t) = req.end.filter(|t| !(t.is_finite() && *t > 0.0)) {
+        return Err(format!("--end {t}: give a positive time in seconds"));
+    }
+    if req.threads == Some(0) {
+        return Err("--threads 0: give a whole number >= 1".into());
+    }
+    let case = Case::load(req.case_path).map_err(|e| e.to_string())?;
+    let metric = match req.metric {
+        Some(m) => m.parse::<Metric>()?,
+        None => Metric::infer(&case)?,
+    };
+    metric
+        .fits(&case)
+        .map_err(|e| format!("{e}; the metrics are {}", crate::accuracy::METRIC_NAMES))?;
+    let reference = match req
+        .reference_dir
+        .map(Path::to_owned)
+        .or_else(|| default_reference(req.case_path))
+    {
+        Some(d) if d.is_dir() || !metric.needs_reference() => d,
+        Some(d) => return Err(format!("--reference-dir {}: not a folder", d.display())),
+        None if !metric.needs_reference() => PathBuf::new(),
+        None => {
+            return Err(format!(
+                "no shared/reference folder found beside {} or the working directory: give --reference-dir DIR (the folder of {})",
+                req.case_path.display(),
+                crate::front::REFERENCES[0].1
+            ))
+        }
+    };
+    let points = points(&case, req.case_path, &sweep, req.end)?;
+    for p in &points {
+        let dir = req.out.join(&p.label);
+        if dir.join("summary.json").exists() || dir.join("frames").exists() {
+            return Err(format!(
+                "{} already holds a run; give another --out folder or remove it",
+                dir.display()
+            ));
+        }
+    }
+    let opts = Options {
+        exe,
+        case_path: req.case_path.to_owned(),
+        out: req.out.to_owned(),
+        threads: req.threads,
+        metric,
+        reference,
+    };
+    Ok((points, opts))
+}
+
+/// Runs every point in order into OUT, rewriting OUT/study.csv after each
+/// (a study cut short keeps what it has); `progress(k, n, row)` after
+/// each run. Err: OUT or study.csv cannot be written.
+pub fn run_all(
+    points: &[Point],
+    o: &Options,
+    mut progress: impl FnMut(usize, usize, &Row),
+) -> Result<Vec<Row>, String> {
+    std::fs::create_dir_all(&o.out)
+        .map_err(|e| format!("{}: cannot create: {e}", o.out.display()))?;
+    let csv = o.out.join("study.csv");
+    let mut rows = Vec::new();
+    for (k, p) in points.iter().enumerate() {
+        let row = run_point(p, o);
+        progress(k, points.len(), &row);
+        rows.push(row);
+        let lines: Vec<String> = rows.iter().map(csv_row).collect();
+        series::write_csv(&csv, &header(o.metric), &lines).map_err(|e| e.to_string())?;
+    }
+    Ok(rows)
+}
+
 /// One run's figures: a row of study.csv.
 #[derive(Clone, Debug)]
 pub struct Row {
@@ -441,7 +540,9 @@ pub fn progress_line(k: usize, n: usize, r: &Row, metric: Metric) -> String {
 /// Draws OUT/study.png from OUT/study.csv with `post chart` (the program
 /// beside mps-fem): the metric's errors against wall time, one labelled
 /// point per run.
-pub fn chart(o: &Options, title: &str) -> Result<PathBuf, String> {
+pub fn chart(o: &Options) -> Result<PathBuf, String> {
+    let name = o.case_path.file_name().unwrap_or(o.case_path.as_os_str());
+    let title = format!("{}: error against wall time", name.to_string_lossy());
     let post = o
         .exe
         .with_file_name(format!("post{}", std::env::consts::EXE_SUFFIX));
@@ -457,7 +558,7 @@ pub fn chart(o: &Options, title: &str) -> Result<PathBuf, String> {
         .arg("chart")
         .arg(o.out.join("study.csv"))
         .args(["--x", "wall_s", "--labels", "label", "--columns", &columns])
-        .args(["--title", title, "--x-label", "wall time (s)"])
+        .args(["--title", &title, "--x-label", "wall time (s)"])
         .args([
             "--y-label",
             "error (%)",
