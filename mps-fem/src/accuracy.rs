@@ -339,7 +339,14 @@ pub fn plate(run: &Path, case: &Case) -> Result<PlateError, String> {
         .filter(|p| *p.0 >= t0)
         .map(|p| *p.1)
         .collect();
-    let pressure = -fy.iter().sum::<f64>() / fy.len().max(1) as f64 / l;
+    if fy.is_empty() {
+        return Err(format!(
+            "{}: no row of body `{}` at t >= {t0} s",
+            run.join("bodies.csv").display(),
+            b.name
+        ));
+    }
+    let pressure = -fy.iter().sum::<f64>() / fy.len() as f64 / l;
     let hydrostatic = rho * g * h;
     Ok(PlateError {
         analytic,
