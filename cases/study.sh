@@ -61,6 +61,7 @@ fi
 
 study dam-break dam-break-2d.toml "2D dam break: surge front (Koshizuka & Oka 1996)" --dp "$db"
 study dam-break-tol dam-break-2d.toml "2D dam break: PPE tolerance at L/dp = 30" --dp 0.00487 --ppe-tolerance 1e-7,1e-5,1e-3
+[ "$quick" = "--quick" ] || study dam-break-courant dam-break-2d.toml "2D dam break: Courant number and PPE tolerance at L/dp = 40" --ppe-tolerance 1e-7,1e-4 --courant 0.2,0.3,0.5
 study plate hydrostatic-plate.toml "Hydrostatic plate: mid-span deflection and pressure" --dp "$plate"
 study wedge wedge.toml "Elastic wedge: Table 1 peak pressures" --dp "$wedge"
 study solitary solitary-wave.toml "Solitary wave: crest at 1 m and at 5.5 m" --dp "$sw"
