@@ -11,7 +11,8 @@
 //! value; [`case`] reads case files, [`scene`] makes their particles, [`run`]
 //! drives a run folder, [`frame`] and [`vtk`] write results, [`progress`]
 //! shows how far a long job is; [`table`] reads the CSV series back and
-//! [`front`] takes a dam break's surge front from the frames.
+//! [`front`] takes a dam break's surge front from the frames; [`stability`]
+//! measures a run's health (pressure noise, disorder, wall penetration).
 //!
 //! The structure (Section 2.2): [`beam`] elements (2D/3D, Euler-Bernoulli
 //! or Timoshenko, from a beam table) and [`hexahedron`] elements for
@@ -71,6 +72,7 @@ pub mod scene;
 pub mod sections;
 pub mod series;
 pub mod sparse;
+pub mod stability;
 pub mod state;
 pub mod stl;
 pub mod surface;

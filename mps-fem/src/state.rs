@@ -268,9 +268,13 @@ impl<const D: usize> Simulation<D> {
     /// scales as 1/dt^2, so a step much shorter than its predecessors would
     /// turn a small density error into a pressure spike: the last stretch
     /// shorter than 1.5 dt is split into two equal steps of at least dt/2.
+    /// A rest within rounding of dt (the clock summed from many steps of
+    /// dt falls short of a multiple of it by ~1e-13 s) is one step of dt:
+    /// two halves there gave still water a +70 % pressure spike at its
+    /// last step (tests/stability.rs).
     pub fn step_length(&self) -> f64 {
         let rest = self.end_time - self.time;
-        if rest <= self.dt {
+        if rest <= self.dt * (1.0 + 1e-6) {
             rest.max(1e-3 * self.dt)
         } else if rest < 1.5 * self.dt {
             0.5 * rest
