@@ -383,3 +383,26 @@ fn dam_break_impact_clusters_without_the_collision_model_and_splash_flags_stay_a
     assert!(s["sim_time_s"].as_f64().unwrap() < 0.45);
     assert!(frames(&off).iter().all(finite));
 }
+
+/// The last step of a fixed-dt run that ends on a multiple of dt is one
+/// step of dt although the clock, summed from 3,999 steps of 1 ms, falls
+/// 3e-13 s short of 3.999 s (it was split into two half steps, and the
+/// 1/dt^2 density source gave still water a pressure spike there); a rest
+/// of 1.4 dt is still split in two.
+#[test]
+fn the_last_step_is_not_split_for_the_clocks_rounding() {
+    let path = repo().join("cases/hydrostatic-2d.toml");
+    let mut case = Case::load(&path).unwrap();
+    case.simulation.end_time = 4.0;
+    let mut sim = mps_fem::state::Simulation::<2>::from_case(&case, &path).unwrap();
+    sim.time = (0..3999).fold(0.0, |t, _| t + 0.001);
+    assert!(4.0 - sim.time > 0.001, "the clock's rounding: {}", sim.time);
+    // One step of the rest (dt + 3e-13), which lands on the end time.
+    assert!(
+        (sim.step_length() - 0.001).abs() < 1e-9,
+        "{}",
+        sim.step_length()
+    );
+    sim.time = 4.0 - 0.0014;
+    assert!((sim.step_length() - 0.0007).abs() < 1e-12);
+}
