@@ -14,7 +14,10 @@
 //! [`front`] takes a dam break's surge front from the frames;
 //! [`accuracy`] measures a run's error against its reference and [`study`]
 //! runs a case at several resolutions and charts error against wall time;
-//! [`memory`] reads the process's peak memory.
+//! [`memory`] reads the process's peak memory; [`stability`] measures a
+//! run's health (pressure noise, disorder, wall penetration); [`advice`]
+//! is what `check` advises on an over-modelled scene, [`bandwidth`] the
+//! PPE's memory bandwidth against the machine's.
 //!
 //! The structure (Section 2.2): [`beam`] elements (2D/3D, Euler-Bernoulli
 //! or Timoshenko, from a beam table) and [`hexahedron`] elements for
@@ -76,6 +79,7 @@ pub mod scene;
 pub mod sections;
 pub mod series;
 pub mod sparse;
+pub mod stability;
 pub mod state;
 pub mod stl;
 pub mod study;
