@@ -91,7 +91,7 @@ pub fn measure(particles: usize, triad_elements: usize, reps: usize) -> Bandwidt
             t.elapsed().as_secs_f64()
         })
         .fold(f64::INFINITY, f64::min);
-    let bytes = 8 * nnz + 4 * (m + 1) + 16 * m;
+    let bytes = 12 * nnz + 4 * (m + 1) + 16 * m;
     // Solves from zero (the step's warm start is already converged), and
     // the same stopped before the first iteration: the multigrid setup.
     let tol = sim.fluid().params.ppe_tolerance;

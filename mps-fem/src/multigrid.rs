@@ -25,8 +25,9 @@ const GALERKIN_CHUNK: usize = 512;
 /// Bits per axis in a Morton key.
 const KEY_BITS: u32 = 21;
 
-/// A matrix entry type: the fine operator is stored in `f32` (the PPE,
-/// [`crate::pressure::Ppe::val`]), the coarse ones in `f64`.
+/// A matrix entry type (the operators are stored in `f64`; an `f32` fine
+/// operator, a third less memory traffic, made the dam-break front differ
+/// by 1 dp between solvers, so it is not used).
 pub trait Value: Copy + Send + Sync + Into<f64> {}
 impl Value for f32 {}
 impl Value for f64 {}

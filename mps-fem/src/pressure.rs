@@ -61,17 +61,6 @@ fn chunked2(
         .fold((0.0, 0.0), |(a, b), (x, y)| (a + x, b + y))
 }
 
-/// The single-precision value nearest to `d` from above (a diagonal that
-/// rounding must not weaken).
-fn round_up(d: f64) -> f32 {
-    let f = d as f32;
-    if f64::from(f) < d {
-        f.next_up()
-    } else {
-        f
-    }
-}
-
 /// The preconditioner of the PPE's conjugate gradient.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -92,11 +81,7 @@ pub struct Ppe {
     pub unknown: Vec<u32>,
     pub row_start: Vec<u32>,
     pub col: Vec<u32>,
-    /// Matrix entries in single precision: the solve is bound by memory
-    /// traffic, and 4 bytes a value make a third less of it. Each diagonal
-    /// is rounded up, so rows stay diagonally dominant as assembled.
-    pub val: Vec<f32>,
-    /// The diagonal, equal to the stored one.
+    pub val: Vec<f64>,
     pub diag: Vec<f64>,
     pub rhs: Vec<f64>,
     /// Solution (and warm start).
@@ -192,7 +177,7 @@ impl Ppe {
         // Fill rows in parallel: split the CSR arrays at row boundaries.
         let row_start = &self.row_start;
         let mut col_rows: Vec<&mut [u32]> = Vec::with_capacity(m);
-        let mut val_rows: Vec<&mut [f32]> = Vec::with_capacity(m);
+        let mut val_rows: Vec<&mut [f64]> = Vec::with_capacity(m);
         {
             let mut c = self.col.as_mut_slice();
             let mut v = self.val.as_mut_slice();
@@ -207,7 +192,7 @@ impl Ppe {
             }
         }
         let void_n0 = self.void_n0;
-        let fill = |k: usize, cols: &mut [u32], vals: &mut [f32], diag: &mut f64| -> f64 {
+        let fill = |k: usize, cols: &mut [u32], vals: &mut [f64], diag: &mut f64| -> f64 {
             let i = particle[k] as usize;
             let pi = pos[i];
             let mut d = 0.0;
@@ -225,16 +210,12 @@ impl Ppe {
                 d_all += weight(r, re_lap);
                 rmin = rmin.min(r);
                 let w = weight(r, re_lap);
+                d += w;
                 let u = unknown[j];
                 if u != NOT_UNKNOWN {
-                    // The diagonal sums the stored (rounded) off-diagonals.
-                    let w32 = w as f32;
-                    d += f64::from(w32);
                     cols[slot] = u;
-                    vals[slot] = -w32;
+                    vals[slot] = -w;
                     slot += 1;
-                } else {
-                    d += w;
                 }
             }
             // Unknown neighbours beyond re_lap were counted with w = 0.
@@ -246,8 +227,8 @@ impl Ppe {
                 d += (void_n0 - d_all).max(0.0);
             }
             cols[0] = k as u32;
-            vals[0] = round_up(d);
-            *diag = f64::from(vals[0]);
+            vals[0] = d;
+            *diag = d;
             rmin
         };
         if multigrid {
@@ -325,7 +306,7 @@ impl Ppe {
 
     /// `q = A p` and returns `p . q` (fused; per-chunk partial sums added
     /// in order, so the result does not depend on the thread count).
-    fn matvec_dot(row_start: &[u32], col: &[u32], val: &[f32], p: &[f64], q: &mut [f64]) -> f64 {
+    fn matvec_dot(row_start: &[u32], col: &[u32], val: &[f64], p: &[f64], q: &mut [f64]) -> f64 {
         let a = CsrRef {
             row_start,
             col,
@@ -530,8 +511,10 @@ impl Ppe {
             + self.unknown.capacity()
             + self.row_start.capacity()
             + self.col.capacity())
-            + 4 * self.val.capacity()
-            + 8 * (self.diag.capacity() + self.rhs.capacity() + self.x.capacity())
+            + 8 * (self.val.capacity()
+                + self.diag.capacity()
+                + self.rhs.capacity()
+                + self.x.capacity())
             + 8 * (self.r.capacity() + self.z.capacity() + self.p.capacity() + self.q.capacity())
             + 8 * self.key.capacity()
             + self.mg.bytes()
@@ -569,9 +552,7 @@ mod tests {
             ppe.assemble(&pos, &nl, re, |_| true, |_| true, |_| 1.0, |_| 0.0);
             ppe.diag[ppe.unknown[i] as usize]
         };
-        // The entries are stored in f32: each of the ~50 weights of a row
-        // rounds by at most 6e-8 of itself, the diagonal once more upwards.
-        let tol = 2e-7 * n0;
+        let tol = 1e-12 * n0;
         assert!((diag_of(false, centre) - n0).abs() < tol);
         assert!((diag_of(true, centre) - n0).abs() < tol);
         assert!(
@@ -788,8 +769,7 @@ mod tests {
             );
             let rep = ppe.solve(1e-12, 1000);
             assert!(rep.converged, "{rep:?}");
-            // The stored weight is w1 rounded to f32 (the system solved).
-            let w1 = f64::from(weight(1.0, 1.5) as f32);
+            let w1 = weight(1.0, 1.5);
             // Exact: p_i = i (N - i) / (2 w1) with N = n - 1.
             for k in 0..ppe.particle.len() {
                 let i = ppe.particle[k] as f64;
