@@ -83,9 +83,15 @@ pub fn measure(particles: usize, triad_elements: usize, reps: usize) -> Bandwidt
     let (m, nnz) = (ppe.rhs.len(), ppe.val.len());
     let x = vec![1.0f64; m];
     let mut y = vec![0.0f64; m];
-    // Best of the repetitions, as the triad (and STREAM).
+    // Best of the repetitions, as the triad (and STREAM); before each, a
+    // pass over a buffer larger than the caches evicts the matrix, so the
+    // product reads it from memory as a step's first product does.
+    let mut flush = vec![0u64; triad_elements.max(1 << 20)];
     let product_s = (0..reps.max(1))
-        .map(|_| {
+        .map(|r| {
+            flush
+                .par_chunks_mut(CHUNK)
+                .for_each(|c| c.iter_mut().for_each(|v| *v = v.wrapping_add(r as u64)));
             let t = Instant::now();
             ppe.product(&x, &mut y);
             t.elapsed().as_secs_f64()
