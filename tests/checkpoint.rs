@@ -26,15 +26,6 @@ fn text(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
-/// A repository case, edited, written to `dir/name`.
-fn write_case(dir: &Path, src: &str, name: &str, edit: impl FnOnce(&mut Case)) -> PathBuf {
-    let mut c = Case::load(&repo().join(src)).unwrap();
-    edit(&mut c);
-    let p = dir.join(name);
-    std::fs::write(&p, toml::to_string(&c).unwrap()).unwrap();
-    p
-}
-
 /// The moored flexible platform (cases/moored-platform.toml: a floating
 /// beam on two mooring springs, hit by a dam-break bore) at dp = 0.0025
 /// (the coarsest its 8 mm boundary allows), 150 steps of 2e-4 s, a frame
@@ -466,21 +457,6 @@ fn a_full_disk_ends_the_run_clearly_and_keeps_the_last_checkpoint() {
     assert!(d.is_empty(), "{d:?}");
 }
 
-/// `mps-fem run CASE --out RUN --quiet`.
-fn run_quiet(case: &Path, run: &Path) -> Output {
-    mps_fem(&[
-        "run",
-        case.to_str().unwrap(),
-        "--out",
-        run.to_str().unwrap(),
-        "--quiet",
-    ])
-}
-
-fn summary(dir: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
-}
-
 /// A small dam break (cases/dam-break-2d.toml at dp = 0.0073, 800 fluid
 /// particles) forced to a fixed dt of 5e-3 s, a Courant number near 1.4
 /// at the bore's speed (check refuses it; `mps.courant_max` lets it run):
@@ -504,7 +480,7 @@ fn numerical_trouble_stops_naming_particle_and_step_keeps_the_last_good_checkpoi
     let tmp = tempfile::tempdir().unwrap();
     let case = rough_dam_break(tmp.path(), 0);
     let run = tmp.path().join("run");
-    let o = run_quiet(&case, &run);
+    let o = run_quiet(bin(), &case, &run);
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     let st = status(&run);
     // "stopped: step N at t = T s: particle I left the domain: position ..."
@@ -567,7 +543,7 @@ fn a_retry_allowance_changes_nothing_while_there_is_no_trouble() {
             c.simulation.output_interval = 0.01;
             c.simulation.retries = retries;
         });
-        let o = run_quiet(&case, &dir(name));
+        let o = run_quiet(bin(), &case, &dir(name));
         assert!(o.status.success(), "{}", text(&o));
     }
     assert_eq!(summary(&dir("allowed"))["retried_steps"], 0);
@@ -587,7 +563,7 @@ fn a_pressure_solve_that_keeps_missing_stops_the_run_at_the_miss_limit() {
             c.mps.ppe_miss_limit = limit;
         });
         let run = tmp.path().join(format!("run{limit}"));
-        let o = run_quiet(&case, &run);
+        let o = run_quiet(bin(), &case, &run);
         let s = summary(&run);
         if limit == 0 {
             // Told to go on: every step missed, counted, none stopped it.
@@ -617,7 +593,7 @@ fn an_exploding_structure_stops_naming_the_body_and_node_before_it_is_written() 
         b.loads[0].force = Some(vec![0.0, -1e8]);
     });
     let run = tmp.path().join("run");
-    let o = run_quiet(&case, &run);
+    let o = run_quiet(bin(), &case, &run);
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     let st = status(&run);
     assert!(

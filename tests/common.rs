@@ -205,3 +205,27 @@ pub fn tool_binaries(mps_fem: &str) -> PathBuf {
     assert!(cmd.status().unwrap().success(), "cargo build of the tools");
     dir
 }
+
+/// A repository case, edited, written to `dir/name`.
+pub fn write_case(dir: &Path, src: &str, name: &str, edit: impl FnOnce(&mut Case)) -> PathBuf {
+    let mut c = Case::load(&repo().join(src)).unwrap();
+    edit(&mut c);
+    let p = dir.join(name);
+    std::fs::write(&p, toml::to_string(&c).unwrap()).unwrap();
+    p
+}
+
+/// A run folder's summary.json.
+pub fn summary(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+/// `BIN run CASE --out RUN --quiet` (BIN: the mps-fem binary).
+pub fn run_quiet(bin: &str, case: &Path, run: &Path) -> std::process::Output {
+    std::process::Command::new(bin)
+        .args(["run", case.to_str().unwrap(), "--out"])
+        .arg(run)
+        .arg("--quiet")
+        .output()
+        .unwrap()
+}

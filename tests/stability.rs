@@ -21,24 +21,11 @@ use mps_fem::case::Case;
 use mps_fem::frame::Frame;
 use mps_fem::run::Outcome;
 use mps_fem::stability;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 fn bin() -> &'static str {
     env!("CARGO_BIN_EXE_mps-fem")
-}
-
-/// A repository case, edited, written to `dir/name`.
-fn write_case(dir: &Path, src: &str, name: &str, edit: impl FnOnce(&mut Case)) -> PathBuf {
-    let mut c = Case::load(&repo().join(src)).unwrap();
-    edit(&mut c);
-    let p = dir.join(name);
-    std::fs::write(&p, toml::to_string(&c).unwrap()).unwrap();
-    p
-}
-
-fn summary(dir: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
 }
 
 fn finite(f: &Frame) -> bool {
@@ -141,13 +128,7 @@ fn the_wedge_at_a_coarse_dp_and_a_large_dt_stops_clearly_and_survives_with_the_c
             edit(c);
         });
         let dir = tmp.path().join(name.trim_end_matches(".toml"));
-        let o = Command::new(bin())
-            .args(["run", case.to_str().unwrap(), "--out"])
-            .arg(&dir)
-            .arg("--quiet")
-            .output()
-            .unwrap();
-        (o, dir)
+        (run_quiet(bin(), &case, &dir), dir)
     };
     let (o, large) = run("large.toml", |c| {
         let s = &mut c.simulation;
@@ -328,13 +309,7 @@ fn dam_break_impact_clusters_without_the_collision_model_and_splash_flags_stay_a
             c.mps.collision_distance = distance;
         });
         let dir = tmp.path().join(name.trim_end_matches(".toml"));
-        let o = Command::new(bin())
-            .args(["run", case.to_str().unwrap(), "--out"])
-            .arg(&dir)
-            .arg("--quiet")
-            .output()
-            .unwrap();
-        (o, dir)
+        (run_quiet(bin(), &case, &dir), dir)
     };
     let dp = 0.0073;
     let (o, on) = run("on.toml", 0.8);

@@ -317,16 +317,21 @@ impl NeighbourList {
 mod tests {
     use super::*;
 
+    /// Uniform numbers in [0, 1) from a linear congruential generator.
+    fn uniform(seed: u64) -> impl FnMut() -> f64 {
+        let mut s = seed;
+        move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
     #[test]
     fn lists_match_brute_force_in_2d_and_3d() {
         fn check<const D: usize>() {
-            let mut s = 12345u64;
-            let mut rnd = || {
-                s = s
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                (s >> 11) as f64 / (1u64 << 53) as f64
-            };
+            let mut rnd = uniform(12345);
             let pos: Vec<Vector<D>> = (0..800)
                 .map(|_| Vector::<D>::from_fn(|_, _| rnd()))
                 .collect();
@@ -350,13 +355,7 @@ mod tests {
 
     #[test]
     fn near_prefix_holds_exactly_the_neighbours_within_the_near_radius() {
-        let mut s = 777u64;
-        let mut rnd = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = uniform(777);
         let pos: Vec<Vector<2>> = (0..600).map(|_| Vector::<2>::new(rnd(), rnd())).collect();
         let (r, near) = (0.12, 0.05);
         let mut g = Grid::new(Vector::<2>::zeros(), Vector::<2>::repeat(1.0), r);
