@@ -25,22 +25,15 @@ const GALERKIN_CHUNK: usize = 512;
 /// Bits per axis in a Morton key.
 const KEY_BITS: u32 = 21;
 
-/// A matrix entry type (the operators are stored in `f64`; an `f32` fine
-/// operator, a third less memory traffic, made the dam-break front differ
-/// by 1 dp between solvers, so it is not used).
-pub trait Value: Copy + Send + Sync + Into<f64> {}
-impl Value for f32 {}
-impl Value for f64 {}
-
 /// A borrowed CSR matrix.
 #[derive(Clone, Copy, Debug)]
-pub struct CsrRef<'a, V: Value = f64> {
+pub struct CsrRef<'a> {
     pub row_start: &'a [u32],
     pub col: &'a [u32],
-    pub val: &'a [V],
+    pub val: &'a [f64],
 }
 
-impl<V: Value> CsrRef<'_, V> {
+impl CsrRef<'_> {
     fn rows(&self) -> usize {
         self.row_start.len().saturating_sub(1)
     }
@@ -137,7 +130,7 @@ impl Default for Multigrid {
 /// additions (the product is then bound by memory, not by the adder's
 /// latency); their order is fixed, so the result is too.
 #[inline(always)]
-pub fn row_product<V: Value>(a: CsrRef<'_, V>, k: usize, x: &[f64]) -> f64 {
+pub fn row_product(a: CsrRef<'_>, k: usize, x: &[f64]) -> f64 {
     let (s, e) = (a.row_start[k] as usize, a.row_start[k + 1] as usize);
     let (val, col) = (&a.val[s..e], &a.col[s..e]);
     let mut acc = [0.0f64; 4];
@@ -145,17 +138,17 @@ pub fn row_product<V: Value>(a: CsrRef<'_, V>, k: usize, x: &[f64]) -> f64 {
     let (cq, cr) = col.split_at(vq.len());
     for (v, c) in vq.chunks_exact(4).zip(cq.chunks_exact(4)) {
         for l in 0..4 {
-            acc[l] += v[l].into() * x[c[l] as usize];
+            acc[l] += v[l] * x[c[l] as usize];
         }
     }
     for (v, c) in vr.iter().zip(cr) {
-        acc[0] += (*v).into() * x[*c as usize];
+        acc[0] += v * x[*c as usize];
     }
     (acc[0] + acc[1]) + (acc[2] + acc[3])
 }
 
 /// `t = b - A x`.
-fn residual<V: Value>(a: CsrRef<'_, V>, x: &[f64], b: &[f64], t: &mut [f64]) {
+fn residual(a: CsrRef<'_>, x: &[f64], b: &[f64], t: &mut [f64]) {
     t.par_chunks_mut(CHUNK).enumerate().for_each(|(c, tc)| {
         for (o, tk) in tc.iter_mut().enumerate() {
             let k = c * CHUNK + o;
@@ -165,7 +158,7 @@ fn residual<V: Value>(a: CsrRef<'_, V>, x: &[f64], b: &[f64], t: &mut [f64]) {
 }
 
 /// `v = A x`.
-fn matvec<V: Value>(a: CsrRef<'_, V>, x: &[f64], v: &mut [f64]) {
+fn matvec(a: CsrRef<'_>, x: &[f64], v: &mut [f64]) {
     v.par_chunks_mut(CHUNK).enumerate().for_each(|(c, vc)| {
         for (o, vk) in vc.iter_mut().enumerate() {
             *vk = row_product(a, c * CHUNK + o, x);
@@ -201,7 +194,7 @@ type CsrParts = (Vec<u32>, Vec<u32>, Vec<f64>, Vec<f64>);
 
 /// Galerkin product `P^T A P` for piecewise-constant P: the coarse CSR and
 /// its diagonal.
-fn galerkin<V: Value>(a: CsrRef<'_, V>, lv: &Level, nc: usize) -> CsrParts {
+fn galerkin(a: CsrRef<'_>, lv: &Level, nc: usize) -> CsrParts {
     let parts: Vec<CsrParts> = (0..nc.div_ceil(GALERKIN_CHUNK))
         .into_par_iter()
         .map_init(
@@ -219,7 +212,7 @@ fn galerkin<V: Value>(a: CsrRef<'_, V>, lv: &Level, nc: usize) -> CsrParts {
                         let i = i as usize;
                         for q in a.row_start[i] as usize..a.row_start[i + 1] as usize {
                             let cj = lv.agg[a.col[q] as usize] as usize;
-                            let v: f64 = a.val[q].into();
+                            let v = a.val[q];
                             if mark[cj] == u32::MAX {
                                 mark[cj] = (cols.len() - start) as u32;
                                 cols.push(cj as u32);
@@ -264,11 +257,11 @@ fn galerkin<V: Value>(a: CsrRef<'_, V>, lv: &Level, nc: usize) -> CsrParts {
 }
 
 /// Adds the n x n sparse `a` into the row-major dense `out`.
-fn add_dense<V: Value>(a: CsrRef<'_, V>, out: &mut [f64]) {
+fn add_dense(a: CsrRef<'_>, out: &mut [f64]) {
     let n = a.rows();
     for i in 0..n {
         for q in a.row_start[i] as usize..a.row_start[i + 1] as usize {
-            out[i * n + a.col[q] as usize] += a.val[q].into();
+            out[i * n + a.col[q] as usize] += a.val[q];
         }
     }
 }
@@ -334,7 +327,7 @@ impl Multigrid {
     /// Builds the hierarchy for the fine matrix `a` with diagonal `diag`,
     /// whose unknown i lies in the cell of Morton key `key[i]` (cells of
     /// about two particle spacings, D = `dim` axes interleaved).
-    pub fn setup<V: Value>(&mut self, a: CsrRef<'_, V>, diag: &[f64], key: &[u64], dim: usize) {
+    pub fn setup(&mut self, a: CsrRef<'_>, diag: &[f64], key: &[u64], dim: usize) {
         let dim = dim as u32;
         let omega = self.omega;
         let weights = |d: &[f64]| -> Vec<f64> {
@@ -385,16 +378,16 @@ impl Multigrid {
             let nc = keys.len();
             let (rs, c, v, d) = {
                 let lv = &levels[l];
-                if l == 0 {
-                    galerkin(a, lv, nc)
+                let op = if l == 0 {
+                    a
                 } else {
-                    let op = CsrRef {
+                    CsrRef {
                         row_start: &lv.row_start,
                         col: &lv.col,
                         val: &lv.val,
-                    };
-                    galerkin(op, lv, nc)
-                }
+                    }
+                };
+                galerkin(op, lv, nc)
             };
             levels.push(Level {
                 row_start: rs,
@@ -420,16 +413,16 @@ impl Multigrid {
         self.chol.resize(nc * nc, 0.0);
         {
             let lv = &levels[last];
-            if last == 0 {
-                add_dense(a, &mut self.chol);
+            let op = if last == 0 {
+                a
             } else {
-                let op = CsrRef {
+                CsrRef {
                     row_start: &lv.row_start,
                     col: &lv.col,
                     val: &lv.val,
-                };
-                add_dense(op, &mut self.chol);
-            }
+                }
+            };
+            add_dense(op, &mut self.chol);
         }
         cholesky(&mut self.chol, nc);
         self.nc = nc;
@@ -450,7 +443,7 @@ impl Multigrid {
     }
 
     /// `z = M^-1 r`: one cycle on the fine matrix `a` (the one of setup).
-    pub fn apply<V: Value>(&mut self, a: CsrRef<'_, V>, r: &[f64], z: &mut [f64]) {
+    pub fn apply(&mut self, a: CsrRef<'_>, r: &[f64], z: &mut [f64]) {
         let mut work = std::mem::take(&mut self.work);
         let (w0, rest) = work.split_first_mut().expect("setup before apply");
         self.cycle(0, a, r, z, &mut w0.t, rest);
@@ -466,10 +459,10 @@ impl Multigrid {
         }
     }
 
-    fn cycle<V: Value>(
+    fn cycle(
         &self,
         l: usize,
-        a: CsrRef<'_, V>,
+        a: CsrRef<'_>,
         b: &[f64],
         x: &mut [f64],
         t: &mut [f64],
@@ -589,14 +582,7 @@ impl Multigrid {
     }
 
     /// One damped Jacobi sweep `x += omega D^-1 (b - A x)`.
-    fn sweep<V: Value>(
-        &self,
-        lv: &Level,
-        a: CsrRef<'_, V>,
-        b: &[f64],
-        x: &mut [f64],
-        t: &mut [f64],
-    ) {
+    fn sweep(&self, lv: &Level, a: CsrRef<'_>, b: &[f64], x: &mut [f64], t: &mut [f64]) {
         residual(a, x, b, t);
         let t = &*t;
         x.par_chunks_mut(CHUNK).enumerate().for_each(|(c, xc)| {
