@@ -190,6 +190,16 @@ fn overridden(mut case: Case, path: &Path, o: &Overrides) -> Result<(Case, Strin
     Ok((case, text))
 }
 
+/// Sets the worker count (default: all cores) and runs `f` on one of the
+/// workers. From outside the pool each of a step's few hundred parallel
+/// loops is injected into it while the caller blocks on a latch; on a
+/// worker they start without that round trip (the 2D 1 m dam break runs
+/// about 17 % faster, to the same bytes).
+fn on_workers<R: Send>(threads: Option<usize>, f: impl FnOnce(usize) -> R + Send) -> R {
+    let n = set_threads(threads);
+    rayon::scope(|_| f(n))
+}
+
 fn set_threads(threads: Option<usize>) -> usize {
     if let Some(t) = threads {
         if t > 0 {
@@ -566,7 +576,6 @@ fn main() -> ExitCode {
                 },
             all_nodes,
         } => {
-            let threads = set_threads(threads);
             let o = Overrides {
                 dp,
                 end,
@@ -579,10 +588,10 @@ fn main() -> ExitCode {
                     return ExitCode::from(2);
                 }
             };
-            match c.simulation.dimension {
+            on_workers(threads, |threads| match c.simulation.dimension {
                 2 => run_case::<2>(&c, &case, text, &out, quiet, threads, all_nodes),
                 _ => run_case::<3>(&c, &case, text, &out, quiet, threads, all_nodes),
-            }
+            })
         }
         Command::Resume {
             dir,
@@ -594,13 +603,12 @@ fn main() -> ExitCode {
                     checkpoint_every,
                 },
         } => {
-            let threads = set_threads(threads);
             let o = Overrides {
                 end,
                 checkpoint_every,
                 ..Overrides::default()
             };
-            resume(&dir, &o, threads, quiet)
+            on_workers(threads, |threads| resume(&dir, &o, threads, quiet))
         }
         Command::Study {
             case,
@@ -635,36 +643,56 @@ fn main() -> ExitCode {
             structures,
             memory,
             scene,
-        } => {
-            let threads = set_threads(threads);
-            match scene.as_deref() {
-                Some([d, n]) => {
-                    let row = if *d == 2 {
-                        mps_fem::bench::bench_one::<2>(*n, steps)
-                    } else {
-                        mps_fem::bench::bench_one::<3>(*n, steps)
-                    };
-                    println!("{}", serde_json::to_string(&row).expect("a row serialises"));
-                }
-                Some(_) => {
-                    eprintln!("error: --scene takes DIM,PARTICLES");
-                    return ExitCode::from(2);
-                }
-                None => {
-                    if !structures && !memory {
-                        mps_fem::bench::run(large, steps, &dims, threads);
-                    }
-                    if !memory {
-                        mps_fem::bench::bench_structures(steps.max(20));
-                    }
-                    if memory || !structures {
-                        // 3 arrays of 32 MB: far beyond the caches.
-                        let b = mps_fem::bandwidth::measure(100_000, 1 << 22, steps.max(5));
-                        mps_fem::bandwidth::print(&b);
-                    }
-                }
+        } => on_workers(threads, |threads| {
+            bench(
+                large,
+                steps,
+                &dims,
+                structures,
+                memory,
+                scene.as_deref(),
+                threads,
+            )
+        }),
+    }
+}
+
+/// `mps-fem bench`: one scene (`--scene`, the child a scene runs in) or all.
+fn bench(
+    large: bool,
+    steps: usize,
+    dims: &[usize],
+    structures: bool,
+    memory: bool,
+    scene: Option<&[usize]>,
+    threads: usize,
+) -> ExitCode {
+    match scene {
+        Some([d, n]) => {
+            let row = if *d == 2 {
+                mps_fem::bench::bench_one::<2>(*n, steps)
+            } else {
+                mps_fem::bench::bench_one::<3>(*n, steps)
+            };
+            println!("{}", serde_json::to_string(&row).expect("a row serialises"));
+        }
+        Some(_) => {
+            eprintln!("error: --scene takes DIM,PARTICLES");
+            return ExitCode::from(2);
+        }
+        None => {
+            if !structures && !memory {
+                mps_fem::bench::run(large, steps, dims, threads);
             }
-            ExitCode::SUCCESS
+            if !memory {
+                mps_fem::bench::bench_structures(steps.max(20));
+            }
+            if memory || !structures {
+                // 3 arrays of 32 MB: far beyond the caches.
+                let b = mps_fem::bandwidth::measure(100_000, 1 << 22, steps.max(5));
+                mps_fem::bandwidth::print(&b);
+            }
         }
     }
+    ExitCode::SUCCESS
 }
