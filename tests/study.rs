@@ -87,6 +87,80 @@ fn a_dam_break_study_at_two_coarse_dp_writes_the_table_and_the_chart() {
     assert!(md.contains("| dp0.0073 | 0.0073 |"), "{md}");
     let png = std::fs::read(out.join("study.png")).unwrap();
     assert!(png.starts_with(b"\x89PNG") && png.len() > 10_000);
+    // `check --study` on that study.csv: advice on dp 0.0073 exactly when
+    // dp 0.0146's largest error (the paper's columns aside) is within
+    // 10 % or 1 point of the best; never on dp 0.0146, the coarsest.
+    let worst = |k: usize| {
+        mps_fem::accuracy::Metric::Front
+            .charted()
+            .iter()
+            .map(|c| t.numbers(c).unwrap()[k])
+            .fold(f64::NEG_INFINITY, f64::max)
+    };
+    let best = worst(0).min(worst(1));
+    let expected = worst(0) <= 1.1 * best || worst(0) <= best + 1.0;
+    let csv = out.join("study.csv");
+    for (dp, advised) in [("0.0073", expected), ("0.0146", false)] {
+        let c = Command::new(env!("CARGO_BIN_EXE_mps-fem"))
+            .args([
+                os("check"),
+                os(&case),
+                os("--dp"),
+                os(dp),
+                os("--study"),
+                os(&csv),
+            ])
+            .output()
+            .unwrap();
+        assert!(c.status.success(), "{}", stderr(&c));
+        let stdout = String::from_utf8_lossy(&c.stdout);
+        assert_eq!(
+            stdout.contains("is finer than the study"),
+            advised,
+            "dp {dp}, errors {} / {}: {stdout}",
+            worst(0),
+            worst(1)
+        );
+    }
+    // A file that is not a study: exit 2, naming it.
+    let c = Command::new(env!("CARGO_BIN_EXE_mps-fem"))
+        .args([os("check"), os(&case), os("--study"), os(&case)])
+        .output()
+        .unwrap();
+    assert_eq!(c.status.code(), Some(2));
+    assert!(
+        stderr(&c).contains("dam-break-2d.toml") && stderr(&c).contains("--study"),
+        "{}",
+        stderr(&c)
+    );
+}
+
+/// `check` names the rigid DOFs a body's motion advances: the heave-decay
+/// box has x and rz fixed, the piston is prescribed.
+#[test]
+fn check_names_the_rigid_dofs_each_body_advances() {
+    for (case, line) in [
+        (
+            "cases/floating-heave-decay.toml",
+            "box: rigid (no FEM), rigid DOFs y,",
+        ),
+        (
+            "cases/solitary-wave.toml",
+            "piston: rigid (no FEM), prescribed motion,",
+        ),
+        (
+            "cases/floating-box-3d.toml",
+            "6435 free), rigid DOFs x y z rx ry rz,",
+        ),
+    ] {
+        let c = Command::new(env!("CARGO_BIN_EXE_mps-fem"))
+            .args([os("check"), os(&repo().join(case))])
+            .output()
+            .unwrap();
+        assert!(c.status.success(), "{case}: {}", stderr(&c));
+        let stdout = String::from_utf8_lossy(&c.stdout);
+        assert!(stdout.contains(line), "{case}: {stdout}");
+    }
 }
 
 #[test]

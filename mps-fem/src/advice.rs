@@ -1,7 +1,8 @@
 //! What `mps-fem check` advises when a scene is modelled beyond its need
 //! ("model no more than a scene needs"): an elastic body too stiff to
 //! deform measurably, a tank longer than the waves reach, a 3D scene
-//! uniform across its width.
+//! uniform across its width, and (`check --study`) a dp finer than a
+//! convergence study of the case shows is needed.
 //!
 //! The deformation estimate is an upper bound by design: the body bends as
 //! a simply supported beam under a uniform load, `delta = 5 q l^4 / (384
@@ -166,6 +167,92 @@ pub fn advise<const D: usize>(case: &Case, sim: &Simulation<D>) -> Vec<String> {
     out
 }
 
+/// A resolution "suffices" if its error is within this ratio of the
+/// study's best, or within [`DP_SLACK_POINTS`] of it.
+pub const DP_SLACK_RATIO: f64 = 1.1;
+/// The absolute slack (percentage points) for errors near zero.
+pub const DP_SLACK_POINTS: f64 = 1.0;
+
+/// The advice on `dp` from a study.csv of `mps-fem study` (its finished
+/// rows; each row's error is its largest error column, the paper's own
+/// errors left out; each dp keeps its best row): if `dp` is finer than the
+/// coarsest dp whose error is within [`DP_SLACK_RATIO`] (or
+/// [`DP_SLACK_POINTS`]) of the best, says so with both errors and wall
+/// times. Errors name the file and the column.
+pub fn dp_from_study(dp: f64, study: &std::path::Path) -> Result<Option<String>, String> {
+    let t = crate::table::Table::read(study)?;
+    let shown = study.display();
+    let dps = t.numbers("dp")?;
+    let wall = t.numbers("wall_s")?;
+    let status = match t.index("status").map(|j| &t.columns[j]) {
+        Some(crate::table::Column::Text(v)) => v.clone(),
+        _ => {
+            return Err(format!(
+                "{shown}: no text column `status`: is this a study.csv of `mps-fem study`?"
+            ))
+        }
+    };
+    let error_columns: Vec<&[f64]> = t
+        .names
+        .iter()
+        .filter(|n| n.ends_with("_pct") && !n.contains("_paper_"))
+        .map(|n| t.numbers(n))
+        .collect::<Result<_, _>>()?;
+    if error_columns.is_empty() {
+        return Err(format!(
+            "{shown}: no error columns (`*_pct`): is this a study.csv of `mps-fem study`?"
+        ));
+    }
+    // (dp, error, wall) of the best finished row per dp, coarse first.
+    let mut best: Vec<(f64, f64, f64)> = Vec::new();
+    for k in 0..t.len() {
+        let e = error_columns
+            .iter()
+            .map(|c| c[k])
+            .fold(f64::NEG_INFINITY, f64::max);
+        if status[k] != "finished" || !e.is_finite() {
+            continue;
+        }
+        match best.iter_mut().find(|b| b.0 == dps[k]) {
+            Some(b) if e < b.1 => *b = (dps[k], e, wall[k]),
+            Some(_) => {}
+            None => best.push((dps[k], e, wall[k])),
+        }
+    }
+    if best.len() < 2 {
+        return Err(format!(
+            "{shown}: fewer than two resolutions finished: nothing to compare"
+        ));
+    }
+    best.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let lowest = best.iter().map(|b| b.1).fold(f64::INFINITY, f64::min);
+    let enough = |e: f64| e <= lowest * DP_SLACK_RATIO || e <= lowest + DP_SLACK_POINTS;
+    let coarse = best
+        .iter()
+        .find(|b| enough(b.1))
+        .expect("the best row is enough");
+    if dp >= coarse.0 * (1.0 - 1e-9) {
+        return Ok(None);
+    }
+    let near = best
+        .iter()
+        .min_by(|a, b| (a.0 - dp).abs().total_cmp(&(b.0 - dp).abs()))
+        .expect("two rows at least");
+    Ok(Some(format!(
+        "dp = {dp} is finer than the study {shown} shows is needed: dp = {} gave {:.1} % \
+         (the study's best {lowest:.1} %) in {:.0} s, dp = {} gave {:.1} % in {:.0} s; \
+         consider --dp {} (error within {:.0} % or {DP_SLACK_POINTS} point of the best)",
+        coarse.0,
+        coarse.1,
+        coarse.2,
+        near.0,
+        near.1,
+        near.2,
+        coarse.0,
+        100.0 * (DP_SLACK_RATIO - 1.0),
+    )))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -229,5 +316,68 @@ mod tests {
         assert!((deformation_bound(384.0, 2.0, 5.0) - 8.0).abs() < 1e-12);
         // Stiffer by 10 -> ten times smaller.
         assert!((deformation_bound(384.0, 2.0, 50.0) - 0.8).abs() < 1e-12);
+    }
+
+    fn study(rows: &[(f64, &str, f64, f64)]) -> tempfile::NamedTempFile {
+        let mut s = String::from("label,dp,ppe_tolerance,courant,particles,steps,wall_s,peak_memory_bytes,status,worst_pct,A_paper_err_pct\n");
+        for (dp, status, err, wall) in rows {
+            s.push_str(&format!(
+                "dp={dp},{dp},1e-7,0.2,100,10,{wall},NaN,{status},{err},0.1\n"
+            ));
+        }
+        let f = tempfile::NamedTempFile::new().unwrap();
+        std::fs::write(f.path(), s).unwrap();
+        f
+    }
+
+    #[test]
+    fn a_dp_finer_than_the_study_needs_is_advised_against() {
+        // 0.02 is within 10 % of the best (15.4 against 15.0): 0.01 is finer
+        // than needed, 0.02 and 0.04 are not advised against.
+        let f = study(&[
+            (0.04, "finished", 30.0, 1.0),
+            (0.02, "finished", 15.4, 8.0),
+            (0.01, "finished", 15.0, 64.0),
+        ]);
+        let a = super::dp_from_study(0.01, f.path())
+            .unwrap()
+            .expect("advice");
+        assert!(
+            a.contains("dp = 0.02 gave 15.4 %") && a.contains("--dp 0.02"),
+            "{a}"
+        );
+        assert_eq!(super::dp_from_study(0.02, f.path()).unwrap(), None);
+        assert_eq!(super::dp_from_study(0.04, f.path()).unwrap(), None);
+        // Errors still falling by more than the slack: no advice.
+        let g = study(&[
+            (0.02, "finished", 20.0, 8.0),
+            (0.01, "finished", 10.0, 64.0),
+        ]);
+        assert_eq!(super::dp_from_study(0.01, g.path()).unwrap(), None);
+        // A failed row does not count; the paper's column is not this run's.
+        let h = study(&[
+            (0.02, "stopped: left the domain", 1.0, 8.0),
+            (0.01, "finished", 10.0, 64.0),
+            (0.005, "finished", 10.5, 500.0),
+        ]);
+        assert!(super::dp_from_study(0.005, h.path())
+            .unwrap()
+            .unwrap()
+            .contains("--dp 0.01"));
+    }
+
+    #[test]
+    fn a_file_that_is_not_a_study_is_refused_by_name() {
+        let f = tempfile::NamedTempFile::new().unwrap();
+        std::fs::write(f.path(), "t,x\n0,1\n").unwrap();
+        let e = super::dp_from_study(0.01, f.path()).unwrap_err();
+        assert!(
+            e.contains(&f.path().display().to_string()) && e.contains("dp"),
+            "{e}"
+        );
+        let one = study(&[(0.01, "finished", 10.0, 1.0)]);
+        assert!(super::dp_from_study(0.01, one.path())
+            .unwrap_err()
+            .contains("fewer than two"));
     }
 }

@@ -30,6 +30,11 @@ enum Command {
         /// Override simulation.dp (m).
         #[arg(long)]
         dp: Option<f64>,
+        /// A study.csv of this case (`mps-fem study`): advise when dp is
+        /// finer than the study shows is needed (the coarsest dp within
+        /// 10 % or 1 point of the best error).
+        #[arg(long)]
+        study: Option<PathBuf>,
     },
     /// Run a case into a run folder.
     Run {
@@ -211,7 +216,7 @@ fn set_threads(threads: Option<usize>) -> usize {
     rayon::current_num_threads()
 }
 
-fn check<const D: usize>(case: &Case, path: &Path) -> Result<(), CaseError> {
+fn check<const D: usize>(case: &Case, path: &Path, study: Option<&Path>) -> Result<(), CaseError> {
     let sim = Simulation::<D>::from_case(case, path)?;
     for w in &sim.coupling.warnings {
         eprintln!("{w}");
@@ -238,10 +243,18 @@ fn check<const D: usize>(case: &Case, path: &Path) -> Result<(), CaseError> {
         );
     }
     for b in &sim.bodies {
+        let dofs = b.rigid.free_dofs();
+        let moves = if b.rigid.prescribed.is_some() {
+            "prescribed motion".to_string()
+        } else if dofs.is_empty() {
+            "held fixed".to_string()
+        } else {
+            format!("rigid DOFs {}", dofs.join(" "))
+        };
         let what = match &b.elastic {
-            None => "rigid".to_string(),
+            None => format!("rigid (no FEM), {moves}"),
             Some(e) => format!(
-                "{}, {} nodes, {} DOFs ({} free)",
+                "{}, {} nodes, {} DOFs ({} free), {moves}",
                 b.kind_name(),
                 e.model.n_nodes(),
                 e.model.n_dofs(),
@@ -268,7 +281,21 @@ fn check<const D: usize>(case: &Case, path: &Path) -> Result<(), CaseError> {
         sim.memory_estimate() as f64 / 1048576.0
     );
     println!("probes      {}", sim.probe_names().len());
-    for a in mps_fem::advice::advise(case, &sim) {
+    let mut advice = mps_fem::advice::advise(case, &sim);
+    if let Some(study) = study {
+        let dp = mps_fem::advice::dp_from_study(case.dp(), study).map_err(|message| CaseError {
+            file: study.to_owned(),
+            field: String::new(),
+            message: format!(
+                "{} (the --study file)",
+                message
+                    .strip_prefix(&format!("{}: ", study.display()))
+                    .unwrap_or(&message)
+            ),
+        })?;
+        advice.extend(dp);
+    }
+    for a in advice {
         println!("advice      {a}");
     }
     println!("ok");
@@ -546,14 +573,14 @@ fn study(req: &mps_fem::study::Request, quiet: bool) -> ExitCode {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Check { case, dp } => {
+        Command::Check { case, dp, study } => {
             let o = Overrides {
                 dp,
                 ..Overrides::default()
             };
             let res = load(&case, &o).and_then(|(c, _)| match c.simulation.dimension {
-                2 => check::<2>(&c, &case),
-                _ => check::<3>(&c, &case),
+                2 => check::<2>(&c, &case, study.as_deref()),
+                _ => check::<3>(&c, &case, study.as_deref()),
             });
             match res {
                 Ok(()) => ExitCode::SUCCESS,

@@ -308,6 +308,23 @@ impl RigidBody {
         self.angular_acceleration = (self.omega - w0) / dt;
     }
 
+    /// The rigid DOFs the integrator advances (global x, y, z, rx, ry, rz;
+    /// 2D: of x, y, rz): the ones `fixed` leaves free, none for a
+    /// prescribed motion. A fixed DOF is skipped, not integrated and reset:
+    /// a body given only heave advances one DOF.
+    pub fn free_dofs(&self) -> Vec<&'static str> {
+        if self.prescribed.is_some() {
+            return Vec::new();
+        }
+        const NAMES: [&str; 6] = ["x", "y", "z", "rx", "ry", "rz"];
+        NAMES
+            .iter()
+            .zip(self.effective_fixed())
+            .filter(|(_, f)| !f)
+            .map(|(n, _)| *n)
+            .collect()
+    }
+
     /// The fixed DOFs, with z, rx and ry added in 2D.
     fn effective_fixed(&self) -> [bool; 6] {
         let mut f = self.fixed;
@@ -654,6 +671,21 @@ mod tests {
         // Growth rate sqrt((I2-I1)(I3-I2)/(I1 I3)) w = 0.58 w: 1e-3 -> 1 in
         // about 2 periods.
         assert!(f1.is_some_and(|p| p < 30.0), "{f1:?}");
+    }
+
+    #[test]
+    fn free_dofs_name_what_the_integrator_advances() {
+        let mut b = RigidBody::new(2, 1.0, Matrix3::identity(), Vector3::zeros());
+        assert_eq!(b.free_dofs(), ["x", "y", "rz"]);
+        b.fixed = [true, false, false, false, false, true];
+        assert_eq!(b.free_dofs(), ["y"]);
+        let mut c = RigidBody::new(3, 1.0, Matrix3::identity(), Vector3::zeros());
+        assert_eq!(c.free_dofs().len(), 6);
+        c.prescribed = Some(Prescribed {
+            velocity: Vector3::zeros(),
+            omega: Vector3::zeros(),
+        });
+        assert!(c.free_dofs().is_empty());
     }
 
     #[test]
