@@ -176,14 +176,25 @@ impl<const D: usize> Grid<D> {
     }
 }
 
-/// Full neighbour lists in CSR form: `list[start[i]..start[i+1]]` are the
-/// particles `j != i` within the radius of particle i; the first
-/// `near[i]` of them lie within the near radius. Each part is in grid order.
+/// Particles per chunk of the lists: each chunk is built by one task and
+/// stored in its own vector.
+const CHUNK: usize = 1024;
+
+/// Full neighbour lists, stored per chunk of [`CHUNK`] particles: the
+/// particles `j != i` within the radius of particle i, the first `near[i]`
+/// of them within the near radius, each part in grid order. Each chunk's
+/// task writes its lists into a scratch buffer and copies them into the
+/// chunk's own vector, which keeps its capacity from step to step: the
+/// lists are never held twice (one contiguous list joined from per-task
+/// pieces was, at the peak of every search).
 #[derive(Clone, Debug, Default)]
 pub struct NeighbourList {
-    pub start: Vec<u32>,
-    pub list: Vec<u32>,
-    pub near: Vec<u32>,
+    /// Per chunk c, its particles' lists back to back.
+    chunks: Vec<Vec<u32>>,
+    /// Particle i's list is `chunks[c][start[i + c]..start[i + c + 1]]`,
+    /// c = i / CHUNK: each chunk's offsets end with its length.
+    start: Vec<u32>,
+    near: Vec<u32>,
     /// The radius of the near prefix (the build's radius if none was given).
     pub near_radius: f64,
 }
@@ -221,80 +232,77 @@ impl NeighbourList {
         let r2max = radius * radius;
         let r2near = near_radius * near_radius;
         let n = pos.len();
-        // Chunks of particles each collect their lists; joined in order, so the
-        // result does not depend on the thread count.
-        const CHUNK: usize = 1024;
-        let parts: Vec<(Vec<u32>, Vec<u32>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
-            .into_par_iter()
-            .map(|c| {
-                let (a, b) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
-                let mut counts = Vec::with_capacity(b - a);
-                let mut nears = Vec::with_capacity(b - a);
-                let mut list = Vec::new();
-                let mut far = Vec::new();
-                for i in a..b {
-                    let before = list.len();
-                    if wanted(i) {
-                        let pi = pos[i];
-                        grid.for_each_candidate(&pi, |j| {
-                            let r2 = (pos[j] - pi).norm_squared();
-                            if j != i && r2 < r2max {
-                                if r2 < r2near {
-                                    list.push(j as u32);
-                                } else {
-                                    far.push(j as u32);
-                                }
-                            }
-                        });
-                    }
-                    nears.push((list.len() - before) as u32);
-                    list.append(&mut far);
-                    counts.push((list.len() - before) as u32);
-                }
-                (counts, nears, list)
-            })
-            .collect();
+        let nchunks = n.div_ceil(CHUNK);
         self.near_radius = near_radius;
-        self.start.clear();
-        self.start.reserve(n + 1);
-        self.start.push(0);
-        self.near.clear();
-        self.near.reserve(n);
-        let mut acc = 0u32;
-        for (counts, nears, _) in &parts {
-            for c in counts {
-                acc += c;
-                self.start.push(acc);
-            }
-            self.near.extend_from_slice(nears);
-        }
-        // Copy the chunks' lists into place in parallel.
-        self.list.resize(acc as usize, 0);
-        let mut rest = self.list.as_mut_slice();
-        let mut slots: Vec<&mut [u32]> = Vec::with_capacity(parts.len());
-        for (_, _, list) in &parts {
-            let (a, b) = rest.split_at_mut(list.len());
-            slots.push(a);
+        self.chunks.truncate(nchunks);
+        self.chunks.resize_with(nchunks, Vec::new);
+        self.start.resize(n + nchunks, 0);
+        self.near.resize(n, 0);
+        // The chunks' pieces of `start` (CHUNK + 1 each, the last shorter)
+        // and `near`.
+        let mut starts: Vec<&mut [u32]> = Vec::with_capacity(nchunks);
+        let mut rest = self.start.as_mut_slice();
+        for c in 0..nchunks {
+            let len = ((c + 1) * CHUNK).min(n) - c * CHUNK + 1;
+            let (a, b) = rest.split_at_mut(len);
+            starts.push(a);
             rest = b;
         }
-        slots
-            .into_par_iter()
-            .zip(parts.par_iter())
-            .for_each(|(dst, (_, _, src))| dst.copy_from_slice(src));
+        self.chunks
+            .par_iter_mut()
+            .zip(starts)
+            .zip(self.near.par_chunks_mut(CHUNK))
+            .enumerate()
+            .for_each_init(
+                || (Vec::new(), Vec::new()),
+                |(list, far), (c, ((dst, start), nears))| {
+                    list.clear();
+                    for (o, i) in (c * CHUNK..((c + 1) * CHUNK).min(n)).enumerate() {
+                        start[o] = list.len() as u32;
+                        let before = list.len();
+                        if wanted(i) {
+                            let pi = pos[i];
+                            grid.for_each_candidate(&pi, |j| {
+                                let r2 = (pos[j] - pi).norm_squared();
+                                if j != i && r2 < r2max {
+                                    if r2 < r2near {
+                                        list.push(j as u32);
+                                    } else {
+                                        far.push(j as u32);
+                                    }
+                                }
+                            });
+                        }
+                        nears[o] = (list.len() - before) as u32;
+                        list.append(far);
+                    }
+                    *start.last_mut().expect("a chunk's end") = list.len() as u32;
+                    // Exact capacity (a little slack), not the doubling of
+                    // a growing vector.
+                    if dst.capacity() < list.len() {
+                        *dst = Vec::with_capacity(list.len() + list.len() / 32);
+                    }
+                    dst.clear();
+                    dst.extend_from_slice(list);
+                },
+            );
     }
 
     /// Every neighbour of i (within the build's radius).
     #[inline(always)]
     pub fn of(&self, i: usize) -> &[u32] {
-        &self.list[self.start[i] as usize..self.start[i + 1] as usize]
+        let c = i / CHUNK;
+        let (s, e) = (self.start[i + c] as usize, self.start[i + c + 1] as usize);
+        &self.chunks[c][s..e]
     }
 
     /// The neighbours of i within [`NeighbourList::near_radius`] (at the
     /// positions of the build).
     #[inline(always)]
     pub fn near(&self, i: usize) -> &[u32] {
-        let s = self.start[i] as usize;
-        &self.list[s..s + self.near[i] as usize]
+        let c = i / CHUNK;
+        let s = self.start[i + c] as usize;
+        &self.chunks[c][s..s + self.near[i] as usize]
     }
 
     /// The part of i's list to visit for pairs within `reach` at the
@@ -309,7 +317,8 @@ impl NeighbourList {
     }
 
     pub fn bytes(&self) -> usize {
-        4 * (self.start.capacity() + self.list.capacity() + self.near.capacity())
+        let lists: usize = self.chunks.iter().map(Vec::capacity).sum();
+        4 * (self.start.capacity() + lists + self.near.capacity())
     }
 }
 
