@@ -64,3 +64,54 @@ fn the_piston_makes_a_solitary_wave_that_crosses_the_tank() {
         assert!(p[1].1 < p[0].1 + 0.1 * a, "{crests:?}");
     }
 }
+
+/// Rayleigh's profile (`profile = "rayleigh"`, k = sqrt(3 A / (4 H^2 (H +
+/// A)))) against the paper's KdV one on the same tank at dp = 0.04 (H/10;
+/// 2 x 8 s): the piston travels 2 A / (k H), sqrt(1 + A/H) = 1.26 times
+/// KdV's stroke, and the bow crest keeps more of A. Measured: bow crest
+/// -34 % (KdV) and -21 % (Rayleigh) of A at dp 0.04; -32 % and -17 % at
+/// dp 0.02. The guard asks for 5 points of A (the top-particle gauge's
+/// noise is about that).
+#[test]
+fn rayleighs_profile_strokes_further_and_keeps_more_of_the_crest() {
+    let case = repo().join("cases/solitary-wave.toml");
+    let (a, h): (f64, f64) = (0.24, 0.4);
+    let mut bow = Vec::new();
+    for profile in [
+        mps_fem::waves::SolitaryProfile::Kdv,
+        mps_fem::waves::SolitaryProfile::Rayleigh,
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let edit = |c: &mut mps_fem::case::Case| {
+            c.simulation.dp = Some(0.04);
+            c.wave_maker.as_mut().unwrap().profile = profile;
+        };
+        let outcome = run_case(&case, dir.path(), edit);
+        assert_eq!(outcome, Outcome::Finished);
+        let rows = body_rows(dir.path(), "piston");
+        let travel = rows.last().unwrap()[1] - rows[0][1];
+        let k = match profile {
+            mps_fem::waves::SolitaryProfile::Kdv => (3.0 * a / (4.0 * h.powi(3))).sqrt(),
+            mps_fem::waves::SolitaryProfile::Rayleigh => (3.0 * a / (4.0 * h * h * (h + a))).sqrt(),
+        };
+        let s = 2.0 * a / (k * h);
+        assert!(
+            (travel / s - 1.0).abs() < 0.01,
+            "{profile:?}: stroke {travel} vs {s}"
+        );
+        let mut c = mps_fem::case::Case::load(&case).unwrap();
+        edit(&mut c);
+        let crest = mps_fem::accuracy::crests(&frames(dir.path()), &c, &[5.5]).unwrap()[0].height;
+        println!(
+            "{profile:?}: stroke {travel:.4} m, bow crest {:+.1} % of A",
+            100.0 * (crest / a - 1.0)
+        );
+        bow.push(crest);
+    }
+    assert!(
+        bow[1] > bow[0] + 0.05 * a,
+        "bow crests KdV {} and Rayleigh {} m",
+        bow[0],
+        bow[1]
+    );
+}

@@ -8,7 +8,12 @@
 //!   (Eq. 32, implicit in X: solved by Newton's method each step), with
 //!   the KdV wave eta = A sech^2(k (x - c t)), k = sqrt(3 A / (4 H^3)),
 //!   c = sqrt(g (A + H)) (Eqs. 28-30); the stroke is S = sqrt(16 A H / 3)
-//!   (Eq. 33). The motion starts at `start_time` from X = -S/2 (to
+//!   (Eq. 33). With `profile = "rayleigh"` the piston follows Rayleigh's
+//!   (1876) profile instead, k = sqrt(3 A / (4 H^2 (H + A))), the same c:
+//!   equal to KdV's at small A / H, broader at large A / H, nearer the
+//!   steady solitary wave of the full equations, so the wave keeps more of
+//!   its crest (the KdV piston's wave carries the volume of a lower steady
+//!   wave); its stroke is 2 A / (k H). The motion starts at `start_time` from X = -S/2 (to
 //!   tanh(3.8) = 0.999): tau = t - start_time - T, T = (3.8 / k + S / 2) / c,
 //!   so the crest leaves the piston's mean position at tau = 0.
 //! - `regular`: linear piston theory, X = (S / 2) r(t) sin(omega t) with
@@ -28,6 +33,18 @@ use serde::{Deserialize, Serialize};
 pub enum WaveKind {
     Solitary,
     Regular,
+}
+
+/// The solitary wave the piston is driven by (Goring's Eqs. 31-32 take
+/// its k).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SolitaryProfile {
+    /// The paper's KdV wave, k = sqrt(3 A / (4 H^3)) (Eq. 29).
+    #[default]
+    Kdv,
+    /// Rayleigh's, k = sqrt(3 A / (4 H^2 (H + A))).
+    Rayleigh,
 }
 
 /// `[wave_maker]` as written in a case.
@@ -54,6 +71,13 @@ pub struct WaveMakerSpec {
     /// When the piston starts moving (s).
     #[serde(default)]
     pub start_time: f64,
+    /// Solitary waves: "kdv" (default, Eqs. 28-30) or "rayleigh".
+    #[serde(default, skip_serializing_if = "is_kdv")]
+    pub profile: SolitaryProfile,
+}
+
+fn is_kdv(p: &SolitaryProfile) -> bool {
+    *p == SolitaryProfile::Kdv
 }
 
 /// Goring's solitary wave maker (Eqs. 28-33).
@@ -73,10 +97,20 @@ pub struct Solitary {
 const GORING_EDGE: f64 = 3.8;
 
 impl Solitary {
+    /// The paper's KdV wave maker (Eqs. 28-33).
     pub fn new(amplitude: f64, depth: f64, g: f64) -> Self {
-        let k = (3.0 * amplitude / (4.0 * depth.powi(3))).sqrt();
+        Self::with_profile(amplitude, depth, g, SolitaryProfile::Kdv)
+    }
+
+    pub fn with_profile(amplitude: f64, depth: f64, g: f64, profile: SolitaryProfile) -> Self {
+        let k = match profile {
+            SolitaryProfile::Kdv => (3.0 * amplitude / (4.0 * depth.powi(3))).sqrt(),
+            SolitaryProfile::Rayleigh => {
+                (3.0 * amplitude / (4.0 * depth * depth * (depth + amplitude))).sqrt()
+            }
+        };
         let c = (g * (amplitude + depth)).sqrt();
-        let s = stroke(amplitude, depth);
+        let s = 2.0 * amplitude / (k * depth);
         Solitary {
             amplitude,
             depth,
@@ -86,9 +120,9 @@ impl Solitary {
         }
     }
 
-    /// The stroke S = sqrt(16 A H / 3) (Eq. 33).
+    /// The stroke 2 A / (k H): S = sqrt(16 A H / 3) for the KdV wave (Eq. 33).
     pub fn stroke(&self) -> f64 {
-        stroke(self.amplitude, self.depth)
+        2.0 * self.amplitude / (self.k * self.depth)
     }
 
     /// X(tau) of Eq. 32 about the mean position: Newton's method on
@@ -340,6 +374,12 @@ pub fn validate(
                     "is for kind = \"solitary\"; regular waves take `height`".into(),
                 );
             }
+            if spec.profile != SolitaryProfile::Kdv {
+                return err(
+                    "profile",
+                    "is for kind = \"solitary\" (regular waves follow linear piston theory)".into(),
+                );
+            }
         }
     }
     Ok(k)
@@ -349,10 +389,11 @@ impl WaveMakerSpec {
     /// The motion law under gravity g (m/s^2).
     pub fn law(&self, g: f64) -> Law {
         match self.kind {
-            WaveKind::Solitary => Law::Solitary(Solitary::new(
+            WaveKind::Solitary => Law::Solitary(Solitary::with_profile(
                 self.amplitude.expect("validated"),
                 self.depth,
                 g,
+                self.profile,
             )),
             WaveKind::Regular => {
                 let t = self.period.expect("validated");
@@ -416,6 +457,32 @@ mod tests {
                 assert!(x >= last - 1e-15);
                 last = x;
             }
+        }
+    }
+
+    /// Rayleigh's profile is broader (k smaller by sqrt(H / (H + A))), the
+    /// same speed, and its piston travels 2 A / (k H); both profiles meet
+    /// at small A / H.
+    #[test]
+    fn rayleighs_piston_strokes_the_volume_of_its_broader_wave() {
+        for (a, h) in [(0.24, 0.4), (0.08, 0.4), (0.001, 0.5)] {
+            let kdv = Solitary::new(a, h, 9.81);
+            let r = Solitary::with_profile(a, h, 9.81, SolitaryProfile::Rayleigh);
+            assert!((kdv.k / r.k - (1.0 + a / h).sqrt()).abs() < 1e-12);
+            assert_eq!(kdv.c, r.c);
+            assert!((kdv.stroke() / stroke(a, h) - 1.0).abs() < 1e-12);
+            let m = WaveMaker {
+                body: 0,
+                law: Law::Solitary(r),
+                start_time: 0.0,
+                x0: 0.0,
+            };
+            let travel = m.displacement(4.0 * r.lead);
+            assert!(
+                (travel / (2.0 * a / (r.k * h)) - 1.0).abs() < 1e-3,
+                "{travel}"
+            );
+            assert!(r.stroke() > kdv.stroke() && r.stroke() / kdv.stroke() < 1.0 + a / h);
         }
     }
 
