@@ -8,7 +8,9 @@
 #   --update: also copy each study.png to cases/study/<study>.png (the
 #   charts cases/README.md shows).
 # Without it the wedge also runs at 0.008 (about 2-4 minutes on 1 thread);
-# the paper's dp 0.004 (about half an hour) only with STUDY_WEDGE_FINE=1.
+# the paper's dp 0.004 (about 15 minutes) only with STUDY_WEDGE_FINE=1, and
+# the solitary wave at dp 0.01 (about 3.5 minutes) only with
+# STUDY_SOLITARY_FINE=1 (STUDY_FINE=1: both).
 # Binaries: $MPS_FEM_BIN (a folder holding mps-fem and post), else
 # $CARGO_TARGET_DIR/release or target/release. Runs use $STUDY_THREADS
 # threads (default 1: wall times comparable across the table), niced.
@@ -57,7 +59,8 @@ if [ "$quick" = "--quick" ]; then
 else
   db="0.0073,0.00487,0.00365"; plate="0.04,0.025,0.02"; sw="0.04,0.02"; wedge="0.01,0.008"
 fi
-[ "${STUDY_WEDGE_FINE:-0}" = 1 ] && wedge="$wedge,0.004"
+[ "${STUDY_WEDGE_FINE:-${STUDY_FINE:-0}}" = 1 ] && wedge="$wedge,0.004"
+[ "${STUDY_SOLITARY_FINE:-${STUDY_FINE:-0}}" = 1 ] && sw="$sw,0.01"
 
 study dam-break dam-break-2d.toml "2D dam break: surge front (Koshizuka & Oka 1996)" --dp "$db"
 study dam-break-tol dam-break-2d.toml "2D dam break: PPE tolerance at L/dp = 30" --dp 0.00487 --ppe-tolerance 1e-7,1e-5,1e-3
