@@ -282,6 +282,25 @@ pub struct PlateError {
 /// settled (hydrostatic-plate.toml: t in [0.7, 1] s).
 const PLATE_WINDOW: f64 = 0.7;
 
+/// Column `column` of `t`'s rows with t >= `t0`; an error naming the
+/// file and `what` if there are none.
+fn from_time(t: &Table, column: &str, t0: f64, what: &str) -> Result<Vec<f64>, String> {
+    let v: Vec<f64> = t
+        .numbers("t")?
+        .iter()
+        .zip(t.numbers(column)?)
+        .filter(|p| *p.0 >= t0)
+        .map(|p| *p.1)
+        .collect();
+    if v.is_empty() {
+        return Err(format!(
+            "{}: no row of {what} at t >= {t0} s",
+            t.path.display()
+        ));
+    }
+    Ok(v)
+}
+
 /// The hydrostatic plate (cases/hydrostatic-plate.toml, Fourey et al.
 /// 2017): mid-span deflection (nodes.csv, node `mid`) and mean pressure
 /// (bodies.csv, fy over the plate's length) against the clamped-beam
@@ -315,37 +334,12 @@ pub fn plate(run: &Path, case: &Case) -> Result<PlateError, String> {
     let nodes = Table::read(&run.join("nodes.csv"))?
         .filter("body", &b.name)?
         .filter("node", "mid")?;
-    let late: Vec<f64> = nodes
-        .numbers("t")?
-        .iter()
-        .zip(nodes.numbers("uy")?)
-        .filter(|p| *p.0 >= t0)
-        .map(|p| *p.1)
-        .collect();
-    if late.is_empty() {
-        return Err(format!(
-            "{}: no row of node `mid` at t >= {t0} s",
-            run.join("nodes.csv").display()
-        ));
-    }
+    let late = from_time(&nodes, "uy", t0, "node `mid`")?;
     let deflection = late.iter().sum::<f64>() / late.len() as f64;
     let spread = late.iter().cloned().fold(f64::MIN, f64::max)
         - late.iter().cloned().fold(f64::MAX, f64::min);
     let bodies = Table::read(&run.join("bodies.csv"))?.filter("body", &b.name)?;
-    let fy: Vec<f64> = bodies
-        .numbers("t")?
-        .iter()
-        .zip(bodies.numbers("fy")?)
-        .filter(|p| *p.0 >= t0)
-        .map(|p| *p.1)
-        .collect();
-    if fy.is_empty() {
-        return Err(format!(
-            "{}: no row of body `{}` at t >= {t0} s",
-            run.join("bodies.csv").display(),
-            b.name
-        ));
-    }
+    let fy = from_time(&bodies, "fy", t0, &format!("body `{}`", b.name))?;
     let pressure = -fy.iter().sum::<f64>() / fy.len() as f64 / l;
     let hydrostatic = rho * g * h;
     Ok(PlateError {
