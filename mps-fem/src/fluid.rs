@@ -4,10 +4,11 @@
 
 use crate::collision;
 use crate::damping::{self, DampingZone};
+use crate::domain::{Partition, Refresh};
 use crate::neighbours::{Grid, NeighbourList};
 use crate::operators::Operators;
 use crate::particles::{Kind, Particles, NO_WALL};
-use crate::pressure::{Ppe, PpeSolver, SolveReport, NOT_UNKNOWN};
+use crate::pressure::{OneRank, Ppe, PpeSolver, SolveReport, NOT_UNKNOWN};
 use crate::reduce;
 use crate::surface;
 use crate::vector::Vector;
@@ -77,6 +78,9 @@ pub struct PhaseTimes {
     pub ppe_solve: f64,
     pub rest: f64,
 }
+
+/// An id that no particle of this rank has (in `index_of_id`).
+pub const NOT_HERE: u32 = u32::MAX;
 
 /// Why a step could not be taken.
 #[derive(Clone, Debug, PartialEq)]
@@ -264,12 +268,18 @@ impl<const D: usize> Fluid<D> {
 
     /// Sorts the particles by cell and rebuilds the neighbour list.
     pub fn search(&mut self) -> Result<(), StepError> {
+        self.search_in(&mut OneRank)
+    }
+
+    /// [`Fluid::search`] on one rank of a decomposed domain: the partition
+    /// hears of the new order.
+    pub fn search_in<P: Partition<D>>(&mut self, part: &mut P) -> Result<(), StepError> {
         let t = Instant::now();
-        if let Err(e) = self.grid.build(&self.particles.pos) {
-            return Err(self.left_domain(e.index));
-        }
+        let built = self.grid.build(&self.particles.pos);
+        part.agree(built.map_err(|e| self.left_domain(e.index)))?;
         let order = std::mem::take(&mut self.grid.order);
         self.particles.permute(&order);
+        part.reordered(&order, &self.particles.id);
         self.grid.order = order;
         self.grid.assume_sorted();
         let radius = self.ops.re.max(self.ops.re_lap);
@@ -283,7 +293,15 @@ impl<const D: usize> Fluid<D> {
             self.ops.re.min(radius),
             |i| kind[i] != Kind::Dummy,
         );
-        self.index_of_id.resize(self.particles.len(), 0);
+        // Ids are dense over the whole domain; a rank holds some of them.
+        let ids = self
+            .particles
+            .id
+            .iter()
+            .max()
+            .map_or(0, |&m| m as usize + 1);
+        self.index_of_id.clear();
+        self.index_of_id.resize(ids, NOT_HERE);
         for (k, &id) in self.particles.id.iter().enumerate() {
             self.index_of_id[id as usize] = k as u32;
         }
@@ -323,8 +341,21 @@ impl<const D: usize> Fluid<D> {
 
     /// One fractional step of length `dt`.
     pub fn step(&mut self, dt: f64) -> Result<StepReport, StepError> {
+        self.step_in(dt, &mut OneRank)
+    }
+
+    /// [`Fluid::step`] on one rank of a decomposed domain (issue 10): the
+    /// rank steps its own particles and its ghosts; particles move to
+    /// their owners at r* before the search, the ghosts take their owners'
+    /// values after each phase that changes what neighbours read, the PPE
+    /// is solved across the ranks, and the step's sums are global.
+    pub fn step_in<P: Partition<D>>(
+        &mut self,
+        dt: f64,
+        part: &mut P,
+    ) -> Result<StepReport, StepError> {
         if !self.have_list {
-            self.search()?;
+            self.search_in(part)?;
         }
         let t_rest = Instant::now();
         let prm = self.params.clone();
@@ -400,8 +431,9 @@ impl<const D: usize> Fluid<D> {
                 });
         }
         self.times.rest += t_rest.elapsed().as_secs_f64();
-        // 4. Neighbours at r*.
-        self.search()?;
+        // 4. Each particle to the rank that owns its r*; neighbours at r*.
+        part.redistribute(&mut self.particles);
+        self.search_in(part)?;
         // 5. Number density and free surface at r*.
         let t_asm = Instant::now();
         {
@@ -432,6 +464,7 @@ impl<const D: usize> Fluid<D> {
                 prm.alpha,
                 &mut p.free_surface,
             );
+            part.refresh(p, Refresh::SURFACE);
         }
         // 6. PPE (Eq. 8), scaled by -n0 lambda / 2D.
         let scale = -1.0 / ops.laplacian_factor(D);
@@ -442,11 +475,13 @@ impl<const D: usize> Fluid<D> {
             let n0 = ops.lattice.n0;
             let rho = prm.density;
             let g = prm.gamma;
-            self.ppe.assemble(
+            let own = &*part;
+            self.ppe.assemble_rows(
                 &p.pos,
                 nl,
                 ops.re_lap,
                 |i| p.kind[i] != Kind::Dummy && !p.free_surface[i],
+                |i| own.owned(i),
                 |j| p.kind[j] != Kind::Dummy,
                 |i| {
                     let div = ops.divergence(i, &p.pos, nl, &p.vel);
@@ -458,17 +493,22 @@ impl<const D: usize> Fluid<D> {
         }
         self.times.ppe_assembly += t_asm.elapsed().as_secs_f64();
         let t_solve = Instant::now();
-        let rep = self.ppe.solve(prm.ppe_tolerance, prm.ppe_max_iterations);
+        let rep = self
+            .ppe
+            .solve_on(prm.ppe_tolerance, prm.ppe_max_iterations, &*part);
         self.times.ppe_solve += t_solve.elapsed().as_secs_f64();
         let t_rest = Instant::now();
-        let bad = (0..self.ppe.x.len())
+        let bad = (0..self.ppe.rows)
             .find(|&k| !self.ppe.x[k].is_finite() || !self.ppe.rhs[k].is_finite());
-        if let Some(k) = bad.or_else(|| (!rep.relative_residual.is_finite()).then_some(0)) {
-            return Err(StepError::NonFinitePressure {
+        let bad =
+            bad.or_else(|| (!rep.relative_residual.is_finite() && self.ppe.rows > 0).then_some(0));
+        part.agree(match bad {
+            Some(k) => Err(StepError::NonFinitePressure {
                 id: self.particles.id[self.ppe.particle[k] as usize],
                 residual: rep.relative_residual,
-            });
-        }
+            }),
+            None => Ok(()),
+        })?;
         // 7. Pressures: solved, Dirichlet, then dummies from their wall particle
         //    with the hydrostatic increment rho g . (r_dummy - r_wall).
         {
@@ -498,8 +538,12 @@ impl<const D: usize> Fluid<D> {
                 .with_min_len(512)
                 .enumerate()
                 .for_each(|(i, pr)| {
-                    if kind[i] == Kind::Dummy && wall_ref[i] != NO_WALL {
-                        let w = idx[wall_ref[i] as usize] as usize;
+                    let w = match wall_ref[i] {
+                        NO_WALL => NOT_HERE,
+                        w => idx.get(w as usize).copied().unwrap_or(NOT_HERE),
+                    };
+                    if kind[i] == Kind::Dummy && w != NOT_HERE {
+                        let w = w as usize;
                         *pr = if fs[w] {
                             0.0
                         } else {
@@ -508,6 +552,8 @@ impl<const D: usize> Fluid<D> {
                     }
                 });
         }
+        // A ghost dummy whose wall particle is not on this rank.
+        part.refresh(&mut self.particles, Refresh::PRESSURE);
         // 8. Pressure gradient (Eq. 4): u = u* - dt/rho grad p, r = r* + dt du.
         {
             let p = &self.particles;
@@ -563,21 +609,30 @@ impl<const D: usize> Fluid<D> {
                     }
                 });
         }
+        part.refresh(&mut self.particles, Refresh::MOTION);
         let p = &self.particles;
-        let max_speed = reduce::max(p.len(), |i| {
-            if p.kind[i] == Kind::Fluid {
+        let own = &*part;
+        let mut max_speed = [reduce::max(p.len(), |i| {
+            if p.kind[i] == Kind::Fluid && own.owned(i) {
                 p.vel[i].norm()
             } else {
                 0.0
             }
-        });
-        let surface_particles = p.free_surface.iter().filter(|&&s| s).count();
+        })];
+        part.max(&mut max_speed);
+        let mut counts = [
+            (0..p.len())
+                .filter(|&i| p.free_surface[i] && own.owned(i))
+                .count() as f64,
+            collisions as f64,
+        ];
+        part.sum(&mut counts);
         self.times.rest += t_rest.elapsed().as_secs_f64();
         Ok(StepReport {
             ppe: rep,
-            max_speed,
-            collisions,
-            surface_particles,
+            max_speed: max_speed[0],
+            collisions: counts[1] as usize,
+            surface_particles: counts[0] as usize,
         })
     }
 

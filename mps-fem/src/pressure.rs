@@ -20,6 +20,27 @@ use rayon::prelude::*;
 
 pub const NOT_UNKNOWN: u32 = u32::MAX;
 
+/// What a PPE solve spread over ranks needs from them (issue 10): the
+/// rows of one rank are its own particles' unknowns; the unknowns of its
+/// ghost particles (owned by a neighbour rank) follow them as columns only.
+/// [`OneRank`] in one process.
+pub trait Ranks: Sync {
+    /// Element-wise sum over the ranks, the same bits on every rank.
+    fn sum(&self, v: &mut [f64]);
+    /// Fills the ghost entries of an unknown vector `x` (indices past the
+    /// rows) with their owners' values; `unknown` maps particles to unknowns.
+    fn ghosts(&self, unknown: &[u32], x: &mut [f64]);
+}
+
+/// One process: no ghosts, nothing to add.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct OneRank;
+
+impl Ranks for OneRank {
+    fn sum(&self, _: &mut [f64]) {}
+    fn ghosts(&self, _: &[u32], _: &mut [f64]) {}
+}
+
 /// Rows per parallel task in the solver: small systems run on one thread.
 const CHUNK: usize = 4096;
 
@@ -75,8 +96,10 @@ pub enum PpeSolver {
 /// The assembled system in CSR form (diagonal included), reused step to step.
 #[derive(Clone, Debug, Default)]
 pub struct Ppe {
-    /// Particle index of each unknown.
+    /// Particle index of each unknown: the rows first, then the ghosts'.
     pub particle: Vec<u32>,
+    /// Unknowns that are equations of this rank (all of them in one process).
+    pub rows: usize,
     /// Unknown index of each particle, or [`NOT_UNKNOWN`].
     pub unknown: Vec<u32>,
     pub row_start: Vec<u32>,
@@ -101,6 +124,9 @@ pub struct Ppe {
     pub mg: Multigrid,
     /// Morton key of each unknown's aggregation cell (multigrid only).
     key: Vec<u64>,
+    /// The rows' block without the ghost columns (multigrid with ghosts:
+    /// each rank's preconditioner is its own block, block Jacobi).
+    block: (Vec<u32>, Vec<u32>, Vec<f64>),
     /// Spatial dimension of the last assembly.
     dim: usize,
     // CG work vectors.
@@ -135,20 +161,57 @@ impl Ppe {
         rhs_of: impl Fn(usize) -> f64 + Sync,
         guess: impl Fn(usize) -> f64 + Sync,
     ) {
+        self.assemble_rows(
+            pos,
+            nl,
+            re_lap,
+            is_unknown,
+            |_| true,
+            in_laplacian,
+            rhs_of,
+            guess,
+        );
+    }
+
+    /// [`Ppe::assemble`] on one rank of a decomposed domain: rows only for
+    /// the unknowns with `is_row(i)` (the rank's own particles), numbered
+    /// first; the other unknowns (ghosts) are columns, numbered after them.
+    #[allow(clippy::too_many_arguments)]
+    pub fn assemble_rows<const D: usize>(
+        &mut self,
+        pos: &[Vector<D>],
+        nl: &NeighbourList,
+        re_lap: f64,
+        is_unknown: impl Fn(usize) -> bool + Sync,
+        is_row: impl Fn(usize) -> bool + Sync,
+        in_laplacian: impl Fn(usize) -> bool + Sync,
+        rhs_of: impl Fn(usize) -> f64 + Sync,
+        guess: impl Fn(usize) -> f64 + Sync,
+    ) {
         let n = pos.len();
         self.unknown.clear();
         self.unknown.resize(n, NOT_UNKNOWN);
         self.particle.clear();
+        let mut ghosts = Vec::new();
         for i in 0..n {
             if is_unknown(i) {
-                self.unknown[i] = self.particle.len() as u32;
-                self.particle.push(i as u32);
+                if is_row(i) {
+                    self.unknown[i] = self.particle.len() as u32;
+                    self.particle.push(i as u32);
+                } else {
+                    ghosts.push(i as u32);
+                }
             }
         }
         let m = self.particle.len();
+        self.rows = m;
+        for (g, &i) in ghosts.iter().enumerate() {
+            self.unknown[i as usize] = (m + g) as u32;
+        }
+        self.particle.extend_from_slice(&ghosts);
         // Row lengths: the diagonal plus unknown neighbours.
         let unknown = &self.unknown;
-        let particle = &self.particle;
+        let particle = &self.particle[..m];
         let lens: Vec<u32> = particle
             .par_iter()
             .map(|&i| {
@@ -250,12 +313,44 @@ impl Ppe {
                 });
         }
         self.rhs = particle.par_iter().map(|&i| rhs_of(i as usize)).collect();
-        self.x = particle.par_iter().map(|&i| guess(i as usize)).collect();
+        self.x = self
+            .particle
+            .par_iter()
+            .map(|&i| guess(i as usize))
+            .collect();
         self.dim = D;
         self.key.clear();
         if multigrid && m > 0 {
             self.key = Self::cell_keys(pos, particle, &near, self.aggregate_size);
         }
+        self.block = if multigrid && !ghosts.is_empty() {
+            self.owned_block()
+        } else {
+            Default::default()
+        };
+    }
+
+    /// The rows' entries in their own columns (the ghosts' dropped, their
+    /// slots kept as explicit zeros on the diagonal so row lengths stay).
+    fn owned_block(&self) -> (Vec<u32>, Vec<u32>, Vec<f64>) {
+        let m = self.rows as u32;
+        let col: Vec<u32> = self
+            .row_start
+            .par_windows(2)
+            .enumerate()
+            .flat_map_iter(|(k, w)| {
+                self.col[w[0] as usize..w[1] as usize]
+                    .iter()
+                    .map(move |&c| if c < m { c } else { k as u32 })
+            })
+            .collect();
+        let val: Vec<f64> = self
+            .col
+            .par_iter()
+            .zip(&self.val)
+            .map(|(&c, &v)| if c < m { v } else { 0.0 })
+            .collect();
+        (self.row_start.clone(), col, val)
     }
 
     /// Morton keys of the unknowns' cells on a grid of edge `size`, or of
@@ -334,38 +429,92 @@ impl Ppe {
         Self::matvec_dot(&self.row_start, &self.col, &self.val, x, y)
     }
 
-    /// Preconditioned CG (by [`Ppe::solver`]) until `|r| <= tol |b|` or
-    /// `max_iter`, starting from the warm start in `x`.
+    /// Solves the assembled system to `|r| <= tol |b|` (at most `max_iter`
+    /// iterations), warm-started from `x`.
     pub fn solve(&mut self, tol: f64, max_iter: usize) -> SolveReport {
+        self.solve_on(tol, max_iter, &OneRank)
+    }
+
+    /// [`Ppe::solve`] over the ranks of a decomposed domain: ghost entries
+    /// are refreshed before each product, every dot product is summed over
+    /// the ranks, and the ghosts of `x` hold their owners' solution at the
+    /// end.
+    pub fn solve_on(&mut self, tol: f64, max_iter: usize, ranks: &dyn Ranks) -> SolveReport {
         let done = SolveReport {
             iterations: 0,
             relative_residual: 0.0,
             converged: true,
         };
-        let m = self.rhs.len();
-        if m == 0 {
-            return done;
-        }
-        for v in [&mut self.r, &mut self.z, &mut self.p, &mut self.q] {
+        let m = self.rows;
+        let total = self.x.len();
+        for v in [&mut self.r, &mut self.z, &mut self.q] {
             v.resize(m, 0.0);
         }
-        let bnorm = reduce::dot(&self.rhs, &self.rhs).sqrt();
+        self.p.resize(total, 0.0);
+        let mut g = [m as f64, reduce::dot(&self.rhs, &self.rhs)];
+        ranks.sum(&mut g);
+        if g[0] == 0.0 {
+            return done;
+        }
+        let bnorm = g[1].sqrt();
         if bnorm == 0.0 {
             self.x.iter_mut().for_each(|x| *x = 0.0);
             return done;
         }
-        match self.solver {
-            PpeSolver::Jacobi => self.solve_jacobi(tol, max_iter, bnorm),
-            PpeSolver::Multigrid => self.solve_multigrid(tol, max_iter, bnorm),
-        }
+        let rep = match self.solver {
+            PpeSolver::Jacobi => self.solve_jacobi(tol, max_iter, bnorm, ranks),
+            PpeSolver::Multigrid => self.solve_multigrid(tol, max_iter, bnorm, ranks),
+        };
+        ranks.ghosts(&self.unknown, &mut self.x);
+        rep
+    }
+
+    /// `q = A x` for the current `x` (its ghosts refreshed first).
+    fn residual_product(&mut self, ranks: &dyn Ranks) {
+        ranks.ghosts(&self.unknown, &mut self.x);
+        Self::matvec_dot(&self.row_start, &self.col, &self.val, &self.x, &mut self.q);
+    }
+
+    /// `q = A p` (ghosts of p refreshed first) and the global `p . q`.
+    fn direction_product(&mut self, ranks: &dyn Ranks) -> f64 {
+        ranks.ghosts(&self.unknown, &mut self.p);
+        let mut pq = [Self::matvec_dot(
+            &self.row_start,
+            &self.col,
+            &self.val,
+            &self.p,
+            &mut self.q,
+        )];
+        ranks.sum(&mut pq);
+        pq[0]
+    }
+
+    /// `p = z + beta p` over the rows.
+    fn next_direction(&mut self, beta: f64) {
+        let m = self.rows;
+        self.p[..m]
+            .par_chunks_mut(CHUNK)
+            .zip(self.z.par_chunks(CHUNK))
+            .for_each(|(p, z)| {
+                for (pk, zk) in p.iter_mut().zip(z) {
+                    *pk = zk + beta * *pk;
+                }
+            });
     }
 
     /// Jacobi-preconditioned CG.
-    fn solve_jacobi(&mut self, tol: f64, max_iter: usize, bnorm: f64) -> SolveReport {
-        Self::matvec_dot(&self.row_start, &self.col, &self.val, &self.x, &mut self.q);
-        // r = b - A x, z = r / diag, p = z; rz and rr.
-        let (rz0, rr0) = chunked2(
-            self.p
+    fn solve_jacobi(
+        &mut self,
+        tol: f64,
+        max_iter: usize,
+        bnorm: f64,
+        ranks: &dyn Ranks,
+    ) -> SolveReport {
+        let m = self.rows;
+        self.residual_product(ranks);
+        // r = b - A x, z = D^-1 r, p = z.
+        let mut s: [f64; 2] = chunked2(
+            self.p[..m]
                 .par_chunks_mut(CHUNK)
                 .zip(self.r.par_chunks_mut(CHUNK))
                 .zip(self.z.par_chunks_mut(CHUNK)),
@@ -377,16 +526,18 @@ impl Ppe {
                 *z = *r / d;
                 *p = *z;
             },
-        );
-        let mut rz = rz0;
+        )
+        .into();
+        ranks.sum(&mut s);
+        let [mut rz, rr0] = s;
         let mut rnorm = rr0.sqrt();
         let mut it = 0;
         while rnorm > tol * bnorm && it < max_iter && rnorm.is_finite() {
-            let pq = Self::matvec_dot(&self.row_start, &self.col, &self.val, &self.p, &mut self.q);
+            let pq = self.direction_product(ranks);
             let alpha = rz / pq;
-            // x += alpha p, r -= alpha q, z = r / diag; rz and rr.
-            let (rz_new, rr) = chunked2(
-                self.x
+            // x += alpha p, r -= alpha q, z = D^-1 r; r.z and r.r.
+            let mut s: [f64; 2] = chunked2(
+                self.x[..m]
                     .par_chunks_mut(CHUNK)
                     .zip(self.r.par_chunks_mut(CHUNK))
                     .zip(self.z.par_chunks_mut(CHUNK)),
@@ -398,17 +549,13 @@ impl Ppe {
                     *r -= alpha * q;
                     *z = *r / d;
                 },
-            );
+            )
+            .into();
+            ranks.sum(&mut s);
+            let [rz_new, rr] = s;
             let beta = rz_new / rz;
             rz = rz_new;
-            self.p
-                .par_chunks_mut(CHUNK)
-                .zip(self.z.par_chunks(CHUNK))
-                .for_each(|(p, z)| {
-                    for (pk, zk) in p.iter_mut().zip(z) {
-                        *pk = zk + beta * *pk;
-                    }
-                });
+            self.next_direction(beta);
             rnorm = rr.sqrt();
             it += 1;
         }
@@ -420,20 +567,36 @@ impl Ppe {
         }
     }
 
-    /// CG preconditioned by one multigrid cycle (flexible CG for the
-    /// nonlinear K-cycle), the hierarchy rebuilt from the current matrix.
-    fn solve_multigrid(&mut self, tol: f64, max_iter: usize, bnorm: f64) -> SolveReport {
-        let m = self.rhs.len();
+    /// CG preconditioned by one multigrid cycle per iteration (flexible CG
+    /// when the cycle is a K-cycle). With ghosts, each rank's cycle works
+    /// on its own block (block Jacobi across ranks).
+    fn solve_multigrid(
+        &mut self,
+        tol: f64,
+        max_iter: usize,
+        bnorm: f64,
+        ranks: &dyn Ranks,
+    ) -> SolveReport {
+        let m = self.rows;
         if self.key.len() != m {
-            // Assembled for Jacobi: no cells; aggregate by index instead.
+            // Assembled without keys (multigrid switched on after assembly).
             self.key = (0..m as u64).collect();
         }
-        let a = CsrRef {
-            row_start: &self.row_start,
-            col: &self.col,
-            val: &self.val,
+        let a = if self.block.0.is_empty() {
+            CsrRef {
+                row_start: &self.row_start,
+                col: &self.col,
+                val: &self.val,
+            }
+        } else {
+            CsrRef {
+                row_start: &self.block.0,
+                col: &self.block.1,
+                val: &self.block.2,
+            }
         };
         self.mg.setup(a, &self.diag, &self.key, self.dim.max(1));
+        ranks.ghosts(&self.unknown, &mut self.x);
         Self::matvec_dot(&self.row_start, &self.col, &self.val, &self.x, &mut self.q);
         // r = b - A x.
         let rhs = &self.rhs;
@@ -447,21 +610,39 @@ impl Ppe {
                     *rk = rhs[k] - q[k];
                 }
             });
-        let mut rnorm = reduce::dot(&self.r, &self.r).sqrt();
+        let mut rr = [reduce::dot(&self.r, &self.r)];
+        ranks.sum(&mut rr);
+        let mut rnorm = rr[0].sqrt();
         let mut rz = 0.0;
         let mut alpha = 0.0;
         let mut it = 0;
-        // The K-cycle is nonlinear: flexible (Polak-Ribiere) beta, using
+        // Flexible CG (Notay's K-cycle is not a fixed linear operator):
+        // beta = -alpha z.q_old / r.z_old, using r_new = r_old - alpha q_old:
         // z.r_old = z.r + alpha z.q_old.
         let flexible = self.mg.kcycle;
         while rnorm > tol * bnorm && it < max_iter && rnorm.is_finite() {
+            let a = if self.block.0.is_empty() {
+                CsrRef {
+                    row_start: &self.row_start,
+                    col: &self.col,
+                    val: &self.val,
+                }
+            } else {
+                CsrRef {
+                    row_start: &self.block.0,
+                    col: &self.block.1,
+                    val: &self.block.2,
+                }
+            };
             self.mg.apply(a, &self.r, &mut self.z);
             let (r, z, q) = (&self.r, &self.z, &self.q);
-            let (rz_new, zq) = if flexible && it > 0 {
-                reduce::sum2(m, |k| (r[k] * z[k], z[k] * q[k]))
+            let mut s: [f64; 2] = if flexible && it > 0 {
+                reduce::sum2(m, |k| (r[k] * z[k], z[k] * q[k])).into()
             } else {
-                (reduce::dot(r, z), 0.0)
+                [reduce::dot(r, z), 0.0]
             };
+            ranks.sum(&mut s);
+            let [rz_new, zq] = s;
             let beta = if it == 0 {
                 0.0
             } else if flexible {
@@ -470,19 +651,12 @@ impl Ppe {
                 rz_new / rz
             };
             rz = rz_new;
-            self.p
-                .par_chunks_mut(CHUNK)
-                .zip(self.z.par_chunks(CHUNK))
-                .for_each(|(p, z)| {
-                    for (pk, zk) in p.iter_mut().zip(z) {
-                        *pk = zk + beta * *pk;
-                    }
-                });
-            let pq = Self::matvec_dot(&self.row_start, &self.col, &self.val, &self.p, &mut self.q);
+            self.next_direction(beta);
+            let pq = self.direction_product(ranks);
             alpha = rz / pq;
             // x += alpha p, r -= alpha q; rr.
-            let (_, rr) = chunked2(
-                self.x
+            let mut s: [f64; 2] = chunked2(
+                self.x[..m]
                     .par_chunks_mut(CHUNK)
                     .zip(self.r.par_chunks_mut(CHUNK))
                     .zip(self.z.par_chunks_mut(CHUNK)),
@@ -493,8 +667,10 @@ impl Ppe {
                     *x += alpha * p;
                     *r -= alpha * q;
                 },
-            );
-            rnorm = rr.sqrt();
+            )
+            .into();
+            ranks.sum(&mut s);
+            rnorm = s[1].sqrt();
             it += 1;
         }
         let rel = rnorm / bnorm;

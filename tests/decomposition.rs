@@ -1,0 +1,109 @@
+//! Issue 10: the domain decomposition (slabs, ghosts, migration, the PPE
+//! across ranks) against one process, with ranks as threads of this
+//! process ([`mps_fem::comm::Threads`]), so the suite needs no MPI. The
+//! same decomposition runs over MPI with the `mpi` feature (README,
+//! "Beyond one machine").
+
+mod common;
+use common::*;
+use mps_fem::case::Case;
+use mps_fem::comm::Threads;
+use mps_fem::domain::{gather, Slabs};
+use mps_fem::fluid::Fluid;
+use mps_fem::particles::Particles;
+use mps_fem::state::Simulation;
+
+fn fluid_of(case: &str) -> Fluid<2> {
+    let path = repo().join("cases").join(case);
+    let case = Case::load(&path).unwrap();
+    let sim = Simulation::<2>::from_case(&case, &path).unwrap();
+    sim.fluid().clone()
+}
+
+/// The particles after `steps` steps of `dt` on `ranks` ranks, in id
+/// order, with each rank's own-particle count at every step.
+fn run(fluid: &Fluid<2>, ranks: usize, steps: usize, dt: f64) -> (Particles<2>, Vec<Vec<usize>>) {
+    let hs: Vec<_> = Threads::world(ranks)
+        .into_iter()
+        .map(|c| {
+            let mut f = fluid.clone();
+            std::thread::spawn(move || {
+                let mut slabs = Slabs::for_fluid(Box::new(c), &f);
+                slabs.split(&mut f.particles);
+                f.invalidate();
+                let mut counts = Vec::new();
+                for _ in 0..steps {
+                    f.step_in(dt, &mut slabs).unwrap();
+                    counts.push(slabs.counts(&f.particles));
+                }
+                (gather(&slabs, &f.particles), counts)
+            })
+        })
+        .collect();
+    let mut out = None;
+    for h in hs {
+        let (p, c) = h.join().unwrap();
+        if let Some(p) = p {
+            out = Some((p, c));
+        }
+    }
+    out.unwrap()
+}
+
+fn one_process(fluid: &Fluid<2>, steps: usize, dt: f64) -> Particles<2> {
+    let mut f = fluid.clone();
+    for _ in 0..steps {
+        f.step(dt).unwrap();
+    }
+    let mut p = f.particles.clone();
+    let mut order: Vec<u32> = (0..p.len() as u32).collect();
+    order.sort_by_key(|&k| p.id[k as usize]);
+    p.permute(&order);
+    p
+}
+
+/// Largest position difference (m) and largest pressure difference (Pa)
+/// between two runs of the same particles.
+fn differences(a: &Particles<2>, b: &Particles<2>) -> (f64, f64) {
+    assert_eq!(a.id, b.id, "the same particles");
+    let dx = (0..a.len())
+        .map(|i| (a.pos[i] - b.pos[i]).norm())
+        .fold(0.0, f64::max);
+    let dpr = (0..a.len())
+        .map(|i| (a.pressure[i] - b.pressure[i]).abs())
+        .fold(0.0, f64::max);
+    (dx, dpr)
+}
+
+#[test]
+fn two_and_three_ranks_step_the_dam_break_as_one_process() {
+    let fluid = fluid_of("dam-break-2d.toml");
+    let (steps, dt) = (150, 5e-4);
+    let one = one_process(&fluid, steps, dt);
+    let dp = fluid.params.l0;
+    for ranks in [2, 3] {
+        let (many, counts) = run(&fluid, ranks, steps, dt);
+        assert_eq!(many.len(), one.len(), "no particle lost or doubled");
+        let (dx, dpr) = differences(&one, &many);
+        let pmax = one.pressure.iter().fold(0.0f64, |a, &b| a.max(b));
+        println!(
+            "{ranks} ranks: max |dx| = {:.2e} dp, max |dp| = {:.2e} of the peak pressure {pmax:.0} Pa",
+            dx / dp,
+            dpr / pmax
+        );
+        // The runs differ only by the PPE's iterates (relative tolerance
+        // 1e-7; the ranks' multigrid is block Jacobi): after 0.075 s the
+        // positions agree to a millionth of dp and the pressures to 1e-4
+        // of the peak.
+        assert!(dx < 1e-6 * dp, "positions differ by {dx:e} m");
+        assert!(dpr < 1e-4 * pmax, "pressures differ by {dpr:e} Pa");
+        // Load balance: each rank's count within 10 % of the mean at
+        // every step (issue 10).
+        for c in &counts {
+            let mean = c.iter().sum::<usize>() as f64 / ranks as f64;
+            let most = *c.iter().max().unwrap() as f64;
+            let least = *c.iter().min().unwrap() as f64;
+            assert!(most <= 1.1 * mean && least >= 0.9 * mean, "counts {c:?}");
+        }
+    }
+}
