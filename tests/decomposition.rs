@@ -34,7 +34,7 @@ fn run(fluid: &Fluid<2>, ranks: usize, steps: usize, dt: f64) -> (Particles<2>, 
                 let mut counts = Vec::new();
                 for _ in 0..steps {
                     f.step_in(dt, &mut slabs).unwrap();
-                    counts.push(slabs.counts(&f.particles));
+                    counts.push(slabs.last_counts.clone());
                 }
                 (gather(&slabs, &f.particles), counts)
             })
@@ -106,4 +106,107 @@ fn two_and_three_ranks_step_the_dam_break_as_one_process() {
             assert!(most <= 1.1 * mean && least >= 0.9 * mean, "counts {c:?}");
         }
     }
+}
+
+/// Runs `case` (edited) on `ranks` thread ranks as `mps-fem run` does
+/// under mpirun: rank 0 writes `dir`, the others a scratch folder.
+fn run_on_ranks(case_file: &str, ranks: usize, dir: &std::path::Path, edit: fn(&mut Case)) {
+    use mps_fem::run::{self, RunOptions};
+    let path = repo().join("cases").join(case_file);
+    let mut case = Case::load(&path).unwrap();
+    edit(&mut case);
+    let text = toml::to_string(&case).unwrap();
+    let hs: Vec<_> = Threads::world(ranks)
+        .into_iter()
+        .map(|c| {
+            let (case, text, path, dir) =
+                (case.clone(), text.clone(), path.clone(), dir.to_owned());
+            std::thread::spawn(move || {
+                let mut sim = Simulation::<2>::from_case(&case, &path).unwrap();
+                sim.distribute(Box::new(c)).unwrap();
+                let scratch = tempfile::tempdir().unwrap();
+                let dir = if sim.is_root() {
+                    dir
+                } else {
+                    scratch.path().join("run")
+                };
+                run::prepare_folder(&dir).unwrap();
+                let opts = RunOptions {
+                    quiet: true,
+                    ..RunOptions::new(&case, text, &path)
+                };
+                run::run(&mut sim, &dir, &opts).unwrap()
+            })
+        })
+        .collect();
+    for h in hs {
+        assert_eq!(h.join().unwrap(), mps_fem::run::Outcome::Finished);
+    }
+}
+
+/// A frame's positions in id order.
+fn by_id(f: &mps_fem::frame::Frame) -> Vec<[f64; 3]> {
+    let mut v = vec![[f64::NAN; 3]; f.id.len()];
+    for (k, &id) in f.id.iter().enumerate() {
+        v[id as usize] = f.pos[k];
+    }
+    v
+}
+
+fn short(c: &mut Case) {
+    c.simulation.end_time = 0.1;
+}
+
+#[test]
+fn a_run_on_two_ranks_writes_the_run_folder_of_one_process() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (one, two) = (tmp.path().join("one"), tmp.path().join("two"));
+    run_case(&repo().join("cases/hydrostatic-2d.toml"), &one, short);
+    run_on_ranks("hydrostatic-2d.toml", 2, &two, short);
+    // Frames: as many, each with the same particles at the same places.
+    let (a, b) = (frames(&one), frames(&two));
+    assert_eq!(a.len(), b.len());
+    for (fa, fb) in a.iter().zip(&b) {
+        assert_eq!(fa.step, fb.step);
+        assert_eq!(fa.pos.len(), fb.pos.len());
+        let (xa, xb) = (by_id(fa), by_id(fb));
+        let dx = xa
+            .iter()
+            .zip(&xb)
+            .map(|(p, q)| (0..3).map(|a| (p[a] - q[a]).abs()).fold(0.0, f64::max))
+            .fold(0.0, f64::max);
+        assert!(
+            dx < 1e-6 * 0.01,
+            "positions differ by {dx} m at step {}",
+            fa.step
+        );
+    }
+    // Probe histories within the PPE tolerance (1e-7 relative residual)
+    // of rho g h: 1e-6 of it.
+    for name in ["quarter_depth", "half_depth", "three_quarter_depth"] {
+        let (pa, pb) = (probe_series(&one, name), probe_series(&two, name));
+        assert_eq!(pa.len(), pb.len());
+        let rgh = 1000.0 * 9.81 * 0.3;
+        let worst = pa
+            .iter()
+            .zip(&pb)
+            .map(|(x, y)| (x.1 - y.1).abs())
+            .fold(0.0, f64::max);
+        println!("{name}: largest difference {:.2e} of rho g H", worst / rgh);
+        assert!(worst < 1e-6 * rgh, "{name} differs by {worst} Pa");
+    }
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(two.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["mpi"]["ranks"], 2);
+    assert_eq!(s["status"], "finished");
+    let own: Vec<u64> = s["mpi"]["own_particles"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    assert_eq!(
+        own.iter().sum::<u64>(),
+        s["particles"]["total"].as_u64().unwrap()
+    );
 }

@@ -167,10 +167,9 @@ mod mpi_comm {
     use mpi::traits::*;
     use mpi::Count;
 
-    /// MPI_COMM_WORLD through rsmpi. Holds the universe: MPI is finalised
-    /// when it drops.
+    /// MPI_COMM_WORLD through rsmpi. MPI is finalised when the universe
+    /// that [`Mpi::init`] returns drops: keep it on the main thread.
     pub struct Mpi {
-        _universe: mpi::environment::Universe,
         world: SimpleCommunicator,
     }
 
@@ -181,14 +180,12 @@ mod mpi_comm {
     unsafe impl Sync for Mpi {}
 
     impl Mpi {
-        /// Initialises MPI; `None` when it was initialised already.
-        pub fn init() -> Option<Mpi> {
+        /// Initialises MPI (calls from one thread at a time, any thread);
+        /// `None` when it was initialised already.
+        pub fn init() -> Option<(mpi::environment::Universe, Mpi)> {
             let (universe, _) = mpi::initialize_with_threading(mpi::Threading::Serialized)?;
             let world = universe.world();
-            Some(Mpi {
-                _universe: universe,
-                world,
-            })
+            Some((universe, Mpi { world }))
         }
     }
 

@@ -18,6 +18,7 @@ use crate::particles::{Kind, Particles};
 use crate::pressure::{OneRank, Ranks, NOT_UNKNOWN};
 use crate::vector::Vector;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 
 /// Which per-step fields a ghost refresh copies from the owners.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -85,9 +86,11 @@ impl Traffic {
     }
 }
 
-/// Slabs along x, one a rank.
+/// Slabs along x, one a rank. A clone shares the communicator and the
+/// traffic counters.
+#[derive(Clone)]
 pub struct Slabs<const D: usize> {
-    comm: Box<dyn Comm>,
+    comm: Arc<dyn Comm>,
     /// Rank r owns x in `[cuts[r], cuts[r + 1])`; the ends are infinite.
     cuts: Vec<f64>,
     /// Ghost width (m).
@@ -107,7 +110,25 @@ pub struct Slabs<const D: usize> {
     recv_idx: Vec<Vec<u32>>,
     /// Local index of each id (dense over the domain), scratch.
     index: Vec<u32>,
-    pub traffic: Traffic,
+    pub traffic: Arc<Traffic>,
+    /// Own-particle counts of the ranks at the last redistribution.
+    pub last_counts: Vec<usize>,
+    /// The largest (most / mean - 1) seen at a redistribution, after any
+    /// rebalancing.
+    pub worst_imbalance: f64,
+    /// Redistributions (steps) so far.
+    pub redistributions: u64,
+}
+
+impl<const D: usize> std::fmt::Debug for Slabs<D> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Slabs")
+            .field("rank", &self.rank())
+            .field("ranks", &self.ranks())
+            .field("cuts", &self.cuts)
+            .field("halo", &self.halo)
+            .finish_non_exhaustive()
+    }
 }
 
 const GONE: u32 = u32::MAX;
@@ -178,7 +199,7 @@ impl<const D: usize> Slabs<D> {
     pub fn new(comm: Box<dyn Comm>, halo: f64) -> Self {
         let r = comm.size();
         Slabs {
-            comm,
+            comm: Arc::from(comm),
             cuts: vec![f64::NEG_INFINITY; r + 1],
             halo,
             threshold: 0.05,
@@ -189,7 +210,10 @@ impl<const D: usize> Slabs<D> {
             recv_ids: vec![Vec::new(); r],
             recv_idx: vec![Vec::new(); r],
             index: Vec::new(),
-            traffic: Traffic::default(),
+            traffic: Arc::default(),
+            last_counts: vec![0; r],
+            worst_imbalance: 0.0,
+            redistributions: 0,
         }
     }
 
@@ -237,12 +261,12 @@ impl<const D: usize> Slabs<D> {
         keep_only(p, &keep);
         self.ghost = vec![false; p.len()];
         self.build_ghosts(p);
+        self.last_counts = self.counts();
     }
 
-    /// Particle counts of each rank's own particles.
-    pub fn counts(&self, p: &Particles<D>) -> Vec<usize> {
+    /// Own-particle counts of every rank (collective).
+    pub fn counts(&self) -> Vec<usize> {
         let own = self.ghost.iter().filter(|g| !**g).count() as f64;
-        let _ = p;
         let mut v = vec![0.0; self.ranks()];
         v[self.rank()] = own;
         self.sum(&mut v);
@@ -383,6 +407,17 @@ impl<const D: usize> Slabs<D> {
     }
 }
 
+/// How far the largest count exceeds the mean, as a fraction of it.
+pub fn imbalance(counts: &[usize]) -> f64 {
+    let mean = counts.iter().sum::<usize>() as f64 / counts.len().max(1) as f64;
+    let most = counts.iter().copied().max().unwrap_or(0) as f64;
+    if mean > 0.0 {
+        most / mean - 1.0
+    } else {
+        0.0
+    }
+}
+
 /// Cuts at the quantiles of `xs` (sorted in place) for `r` ranks, with
 /// the infinite ends.
 fn cuts_of(xs: &mut [f64], r: usize) -> Vec<f64> {
@@ -423,10 +458,8 @@ impl<const D: usize> Partition<D> for Slabs<D> {
         let keep: Vec<bool> = self.ghost.iter().map(|g| !g).collect();
         keep_only(p, &keep);
         self.ghost = vec![false; p.len()];
-        let counts = self.counts(p);
-        let mean = counts.iter().sum::<usize>() as f64 / counts.len() as f64;
-        let most = counts.iter().copied().max().unwrap_or(0) as f64;
-        if most > (1.0 + self.threshold) * mean {
+        let counts = self.counts();
+        if imbalance(&counts) > self.threshold {
             self.rebalance(p);
         }
         // Migrate the particles outside this slab.
@@ -452,6 +485,9 @@ impl<const D: usize> Partition<D> for Slabs<D> {
         }
         self.ghost = vec![false; p.len()];
         self.build_ghosts(p);
+        self.last_counts = self.counts();
+        self.worst_imbalance = self.worst_imbalance.max(imbalance(&self.last_counts));
+        self.redistributions += 1;
     }
 
     fn reordered(&mut self, order: &[u32], ids: &[u32]) {

@@ -3,6 +3,7 @@
 use clap::{Parser, Subcommand};
 use mps_fem::case::{Case, CaseError};
 use mps_fem::checkpoint;
+use mps_fem::comm::{Comm, Serial};
 use mps_fem::run::{self, Outcome, RunOptions};
 use mps_fem::state::Simulation;
 use std::path::{Path, PathBuf};
@@ -302,6 +303,64 @@ fn check<const D: usize>(case: &Case, path: &Path, study: Option<&Path>) -> Resu
     Ok(())
 }
 
+/// What keeps MPI initialised (finalised when it drops, on the main thread).
+#[cfg(feature = "mpi")]
+type MpiGuard = Option<mpi::environment::Universe>;
+#[cfg(not(feature = "mpi"))]
+type MpiGuard = ();
+
+/// The number of ranks a launcher (mpirun, srun, mpiexec) started, if any.
+fn launched_ranks() -> Option<usize> {
+    ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE"]
+        .iter()
+        .find_map(|v| std::env::var(v).ok()?.parse().ok())
+}
+
+/// The ranks this process runs among: MPI's world when a launcher started
+/// it (with the `mpi` feature), else one process alone. Several ranks of
+/// a build without MPI would each run the whole case into the same
+/// folder: refused.
+fn world() -> Result<(MpiGuard, Box<dyn Comm>), String> {
+    let ranks = launched_ranks().unwrap_or(1);
+    #[cfg(feature = "mpi")]
+    if launched_ranks().is_some() {
+        return match mps_fem::comm::Mpi::init() {
+            Some((u, c)) => Ok((Some(u), Box::new(c))),
+            None => Err("MPI could not be initialised".into()),
+        };
+    }
+    if ranks > 1 {
+        return Err(format!(
+            "started as one of {ranks} MPI ranks, but this mps-fem was built without MPI: \
+             build it with `cargo build --release --features mpi` (README, \"Beyond one machine\") \
+             or run it without mpirun"
+        ));
+    }
+    Ok((MpiGuard::default(), Box::new(Serial)))
+}
+
+/// Where a rank writes: the run folder on rank 0; on the others a scratch
+/// folder for their copies of the log and CSVs (every rank runs the same
+/// loop so that the collective calls line up; frames and checkpoints are
+/// gathered to rank 0), removed when the run ends.
+fn rank_folder<const D: usize>(sim: &Simulation<D>, out: &Path) -> PathBuf {
+    match &sim.slabs {
+        Some(s) if s.rank() > 0 => {
+            std::env::temp_dir().join(format!("mps-fem-rank{}-{}", s.rank(), std::process::id()))
+        }
+        _ => out.to_owned(),
+    }
+}
+
+/// Spreads `sim` over `comm`'s ranks; a refusal (the case cannot run
+/// decomposed) is the same on every rank.
+fn distributed<const D: usize>(sim: &mut Simulation<D>, comm: Box<dyn Comm>) -> Result<(), String> {
+    let rank = comm.rank();
+    sim.distribute(comm)
+        .map_err(|e| if rank == 0 { e } else { String::new() })
+}
+
+#[allow(clippy::too_many_arguments)]
 fn run_case<const D: usize>(
     case: &Case,
     path: &Path,
@@ -310,6 +369,7 @@ fn run_case<const D: usize>(
     quiet: bool,
     threads: usize,
     all_nodes: bool,
+    comm: Box<dyn Comm>,
 ) -> ExitCode {
     let mut sim = match Simulation::<D>::from_case(case, path) {
         Ok(s) => s,
@@ -318,10 +378,22 @@ fn run_case<const D: usize>(
             return ExitCode::from(2);
         }
     };
-    if let Err(e) = run::prepare_folder(out) {
-        eprintln!("error: {e}");
+    if let Err(e) = distributed(&mut sim, comm) {
+        if !e.is_empty() {
+            eprintln!("error: {}: {e}", path.display());
+        }
         return ExitCode::from(2);
     }
+    let root = sim.is_root();
+    let dir = rank_folder(&sim, out);
+    let prepared = run::prepare_folder(&dir);
+    if sim.any_rank(prepared.is_err()) {
+        if let Err(e) = prepared {
+            eprintln!("error: {e}");
+        }
+        return ExitCode::from(2);
+    }
+    let quiet = quiet || !root;
     let opts = RunOptions {
         quiet,
         threads,
@@ -329,7 +401,11 @@ fn run_case<const D: usize>(
         interrupt: interrupt_flag(),
         ..RunOptions::new(case, text, path)
     };
-    report(run::run(&mut sim, out, &opts), &sim, out, quiet)
+    let res = run::run(&mut sim, &dir, &opts);
+    if !root {
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    report(res, &sim, out, quiet)
 }
 
 /// A flag that SIGINT (Ctrl-C) and SIGTERM set: the run writes a
@@ -406,7 +482,7 @@ fn newest_checkpoint(dir: &Path) -> Result<(PathBuf, Vec<u8>, checkpoint::Header
     ))
 }
 
-fn resume(dir: &Path, o: &Overrides, threads: usize, quiet: bool) -> ExitCode {
+fn resume(dir: &Path, o: &Overrides, threads: usize, quiet: bool, comm: Box<dyn Comm>) -> ExitCode {
     let end = o.end;
     let bad = |m: String| {
         eprintln!("error: {m}");
@@ -458,8 +534,8 @@ fn resume(dir: &Path, o: &Overrides, threads: usize, quiet: bool) -> ExitCode {
     }
     let text = toml::to_string(&case).expect("a case serialises");
     match case.simulation.dimension {
-        2 => resume_case::<2>(&case, text, dir, &cp, &bytes, &header, threads, quiet),
-        _ => resume_case::<3>(&case, text, dir, &cp, &bytes, &header, threads, quiet),
+        2 => resume_case::<2>(&case, text, dir, &cp, &bytes, &header, threads, quiet, comm),
+        _ => resume_case::<3>(&case, text, dir, &cp, &bytes, &header, threads, quiet, comm),
     }
 }
 
@@ -473,6 +549,7 @@ fn resume_case<const D: usize>(
     header: &checkpoint::Header,
     threads: usize,
     quiet: bool,
+    comm: Box<dyn Comm>,
 ) -> ExitCode {
     let case_path = PathBuf::from(&header.case_path);
     let mut sim = match Simulation::<D>::from_case(case, &case_path) {
@@ -487,6 +564,19 @@ fn resume_case<const D: usize>(
     if let Err(e) = checkpoint::restore(bytes, &mut sim) {
         eprintln!("error: {}: {e}", cp.display());
         return ExitCode::from(2);
+    }
+    // A checkpoint holds the whole domain: any number of ranks goes on.
+    if let Err(e) = distributed(&mut sim, comm) {
+        if !e.is_empty() {
+            eprintln!("error: {}: {e}", cp.display());
+        }
+        return ExitCode::from(2);
+    }
+    let root = sim.is_root();
+    let quiet = quiet || !root;
+    let run_dir = rank_folder(&sim, dir);
+    if !root {
+        let _ = std::fs::create_dir_all(run_dir.join("frames"));
     }
     if !quiet {
         eprintln!(
@@ -503,7 +593,11 @@ fn resume_case<const D: usize>(
         interrupt: interrupt_flag(),
         ..RunOptions::new(case, text, &case_path)
     };
-    report(run::resume(&mut sim, dir, &opts, header), &sim, dir, quiet)
+    let res = run::resume(&mut sim, &run_dir, &opts, header);
+    if !root {
+        let _ = std::fs::remove_dir_all(&run_dir);
+    }
+    report(res, &sim, dir, quiet)
 }
 
 /// `mps-fem study`: check everything, run every point, write the table
@@ -615,9 +709,16 @@ fn main() -> ExitCode {
                     return ExitCode::from(2);
                 }
             };
+            let (_mpi, comm) = match world() {
+                Ok(w) => w,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(2);
+                }
+            };
             on_workers(threads, |threads| match c.simulation.dimension {
-                2 => run_case::<2>(&c, &case, text, &out, quiet, threads, all_nodes),
-                _ => run_case::<3>(&c, &case, text, &out, quiet, threads, all_nodes),
+                2 => run_case::<2>(&c, &case, text, &out, quiet, threads, all_nodes, comm),
+                _ => run_case::<3>(&c, &case, text, &out, quiet, threads, all_nodes, comm),
             })
         }
         Command::Resume {
@@ -635,7 +736,14 @@ fn main() -> ExitCode {
                 checkpoint_every,
                 ..Overrides::default()
             };
-            on_workers(threads, |threads| resume(&dir, &o, threads, quiet))
+            let (_mpi, comm) = match world() {
+                Ok(w) => w,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            on_workers(threads, |threads| resume(&dir, &o, threads, quiet, comm))
         }
         Command::Study {
             case,

@@ -195,6 +195,27 @@ fn summary_json<const D: usize>(
         "dt_last_s": sim.dt,
         "max_courant": sim.counters.max_courant,
         "threads": opts.threads,
+        "mpi": sim.slabs.as_ref().map(|s| {
+            let t = &s.traffic;
+            let per = |c: &std::sync::atomic::AtomicU64| {
+                crate::domain::Traffic::get(c) as f64 / s.redistributions.max(1) as f64
+            };
+            serde_json::json!({
+                "ranks": s.ranks(),
+                "own_particles": s.last_counts,
+                "worst_imbalance": s.worst_imbalance,
+                "rebalances": s.rebalances,
+                "cuts_m": s.cuts(),
+                "halo_m": s.halo,
+                "rank0_per_step": {
+                    "redistribute_bytes": per(&t.redistribute_bytes),
+                    "refresh_bytes": per(&t.refresh_bytes),
+                    "ppe_bytes": per(&t.ppe_bytes),
+                    "exchanges": per(&t.exchanges),
+                    "reductions": per(&t.reductions),
+                },
+            })
+        }),
         "phase_wall_s": { "neighbours": t.neighbours, "ppe_assembly": t.ppe_assembly, "ppe_solve": t.ppe_solve, "rest": t.rest },
         "case": opts.case_path.display().to_string(),
         "coupling": {
@@ -218,25 +239,29 @@ fn write_frame<const D: usize>(
     folder: &mut RunFolder,
 ) -> std::io::Result<()> {
     let k = sim.counters.next_frame;
-    if let Some(fluid) = &sim.fluid {
-        let path = folder.dir.join("frames").join(frame::file_name(k));
-        frame::write(&path, sim.step, sim.time, &fluid.particles)
-            .map_err(|e| io_context(&path, e))?;
-    }
-    if !sim.bodies.is_empty() {
-        let path = folder
-            .dir
-            .join("frames")
-            .join(frame::structure_file_name(k));
-        let sf = frame::StructureFrame {
-            version: 1,
-            dim: D,
-            step: sim.step,
-            time: sim.time,
-            bodies: sim.bodies.iter().map(|b| b.snapshot()).collect(),
-        };
-        frame::write_structures(&path, &sf).map_err(|e| io_context(&path, e))?;
-    }
+    let frames = folder.dir.join("frames");
+    // Decomposed: rank 0 writes the gathered particles, the others only
+    // send theirs.
+    sim.on_whole(|sim| -> std::io::Result<()> {
+        if let Some(fluid) = &sim.fluid {
+            let path = frames.join(frame::file_name(k));
+            frame::write(&path, sim.step, sim.time, &fluid.particles)
+                .map_err(|e| io_context(&path, e))?;
+        }
+        if !sim.bodies.is_empty() {
+            let path = frames.join(frame::structure_file_name(k));
+            let sf = frame::StructureFrame {
+                version: 1,
+                dim: D,
+                step: sim.step,
+                time: sim.time,
+                bodies: sim.bodies.iter().map(|b| b.snapshot()).collect(),
+            };
+            frame::write_structures(&path, &sf).map_err(|e| io_context(&path, e))?;
+        }
+        Ok(())
+    })
+    .transpose()?;
     sim.counters.next_frame += 1;
     Ok(())
 }
@@ -351,6 +376,24 @@ fn open_new<const D: usize>(
     opts: &RunOptions,
     log: File,
 ) -> std::io::Result<RunFolder> {
+    let mut folder = open_files(sim, dir, opts, log)?;
+    if let Some(m) = crate::coupling::boundary_map(&sim.bodies, D) {
+        let path = frame::boundary_map_path(dir);
+        frame::write_boundary_map(&path, &m).map_err(|e| io_context(&path, e))?;
+    }
+    write_probes(sim, &mut folder)?;
+    write_bodies(sim, &mut folder)?;
+    write_frame(sim, &mut folder)?;
+    Ok(folder)
+}
+
+/// Creates the CSV files with their headers.
+fn open_files<const D: usize>(
+    sim: &Simulation<D>,
+    dir: &Path,
+    opts: &RunOptions,
+    log: File,
+) -> std::io::Result<RunFolder> {
     let probes_path = dir.join(CSVS[0]);
     let mut probes = File::create(&probes_path).map_err(|e| io_context(&probes_path, e))?;
     let mut header = String::from("t");
@@ -375,22 +418,14 @@ fn open_new<const D: usize>(
             .map_err(|e| io_context(&np, e))?;
         (Some(b), Some(n), node_rows(sim, opts.all_nodes))
     };
-    let mut folder = RunFolder {
+    Ok(RunFolder {
         dir: dir.to_owned(),
         log,
         probes,
         bodies,
         nodes,
         node_rows,
-    };
-    if let Some(m) = crate::coupling::boundary_map(&sim.bodies, D) {
-        let path = frame::boundary_map_path(dir);
-        frame::write_boundary_map(&path, &m).map_err(|e| io_context(&path, e))?;
-    }
-    write_probes(sim, &mut folder)?;
-    write_bodies(sim, &mut folder)?;
-    write_frame(sim, &mut folder)?;
-    Ok(folder)
+    })
 }
 
 /// Removes the frames numbered `first` and later (written again after a
@@ -484,9 +519,19 @@ fn write_checkpoint<const D: usize>(
         all_nodes: opts.all_nodes,
         wall_s: wall,
     };
-    let bytes =
-        checkpoint::encode(&header, sim).map_err(|e| std::io::Error::other(e.to_string()))?;
-    let path = checkpoint::save(&folder.dir, sim.step, &bytes)?;
+    // Decomposed: rank 0 writes the whole domain as one process would, so
+    // a resume may take any number of ranks.
+    let dir = folder.dir.clone();
+    let saved = sim
+        .on_whole(|sim| {
+            let bytes = checkpoint::encode(&header, sim)
+                .map_err(|e| std::io::Error::other(e.to_string()))?;
+            checkpoint::save(&dir, sim.step, &bytes)
+        })
+        .transpose()?;
+    let Some(path) = saved else {
+        return Ok(checkpoint::folder(&folder.dir));
+    };
     folder.log(&format!(
         "checkpoint: step {} t = {:.6} s -> {}",
         sim.step,
@@ -535,6 +580,9 @@ fn drive_run<const D: usize>(
         .map_err(|e| io_context(&log_path, e))?;
     let mut folder = match from {
         None => open_new(sim, dir, opts, log)?,
+        // The other ranks of a resumed MPI run keep their copies of the
+        // small files in a scratch folder (see `mps-fem run`).
+        Some(_) if !sim.is_root() => open_files(sim, dir, opts, log)?,
         Some(h) => open_resumed(sim, dir, opts, log, h.csv_lengths)?,
     };
     let [f, w, d] = sim.counts();
@@ -552,13 +600,23 @@ fn drive_run<const D: usize>(
         }
     };
     folder.log(&format!(
-        "mps-fem {} {what} {} | {D}D | {dp} | particles fluid {f} wall {w} dummy {d} | bodies {} | dt {:e} s ({:?}) | threads {}",
+        "mps-fem {} {what} {} | {D}D | {dp} | particles fluid {f} wall {w} dummy {d} | bodies {} | dt {:e} s ({:?}) | threads {}{}",
         env!("CARGO_PKG_VERSION"),
         opts.case_path.display(),
         sim.bodies.len(),
         sim.dt,
         sim.control,
-        opts.threads
+        opts.threads,
+        match &sim.slabs {
+            Some(s) => format!(
+                " | MPI ranks {}, slabs cut at x = {:?} m, own particles {:?}, halo {:.4} m",
+                s.ranks(),
+                s.cuts(),
+                s.last_counts,
+                s.halo
+            ),
+            None => String::new(),
+        }
     ))?;
     let summary_path = dir.join("summary.json");
     frame::write_atomic(
@@ -650,7 +708,7 @@ fn step_loop<const D: usize>(
     let mut window_lengths = [0u64; 3];
     let outcome = loop {
         let wall = || wall0 + start.elapsed().as_secs_f64();
-        if opts.interrupt.load(Ordering::Relaxed) {
+        if sim.any_rank(opts.interrupt.load(Ordering::Relaxed)) {
             bar.finish();
             *last = Some(write_checkpoint(sim, folder, opts, wall())?);
             break Outcome::Interrupted;
@@ -725,7 +783,8 @@ fn step_loop<const D: usize>(
         let by_steps = opts
             .checkpoint_steps
             .is_some_and(|n| sim.step.is_multiple_of(n));
-        let by_time = last_checkpoint.elapsed().as_secs_f64() >= 60.0 * opts.checkpoint_minutes;
+        let by_time =
+            sim.any_rank(last_checkpoint.elapsed().as_secs_f64() >= 60.0 * opts.checkpoint_minutes);
         if (by_steps || by_time) && !sim.finished() && !retry.busy() {
             *last = Some(write_checkpoint(sim, folder, opts, wall())?);
             last_checkpoint = Instant::now();

@@ -4,7 +4,9 @@
 
 use crate::body::Body;
 use crate::case::{build_body, Case, CaseError};
+use crate::comm::Comm;
 use crate::coupling::{self, Coupling, InterfaceLoads};
+use crate::domain::{self, Slabs};
 use crate::fluid::{Fluid, FluidParams, StepError, StepReport};
 use crate::particles::Kind;
 use crate::pressure::SolveReport;
@@ -71,6 +73,12 @@ pub struct Simulation<const D: usize> {
     pub ppe_miss_limit: u64,
     /// `simulation.retries`: halvings of a troubled step before a stop.
     pub retries: u32,
+    /// The decomposition of an MPI run (issue 10): the fluid holds this
+    /// rank's particles and its ghosts. `None` in one process.
+    pub slabs: Option<Slabs<D>>,
+    /// The whole domain's particle counts (fluid, wall, dummy) when
+    /// decomposed.
+    whole_counts: [usize; 3],
 }
 
 fn coupling_gravity<const D: usize>(g: &Vector<D>) -> nalgebra::Vector3<f64> {
@@ -154,6 +162,8 @@ impl<const D: usize> Simulation<D> {
             wave_maker,
             ppe_miss_limit: case.mps.ppe_miss_limit,
             retries: s.retries,
+            slabs: None,
+            whole_counts: [0; 3],
         })
     }
 
@@ -290,7 +300,10 @@ impl<const D: usize> Simulation<D> {
             self.fluid.is_some() && !self.bodies.is_empty() && self.coupling.iterations > 1;
         let rep = match &mut self.fluid {
             _ if implicit => self.implicit_step(dt)?,
-            Some(f) => f.step(dt)?,
+            Some(f) => match &mut self.slabs {
+                Some(s) => f.step_in(dt, s)?,
+                None => f.step(dt)?,
+            },
             None => StepReport {
                 ppe: SolveReport {
                     iterations: 0,
@@ -539,14 +552,30 @@ impl<const D: usize> Simulation<D> {
 
     /// Pressure at each probe (Pa): the fluid probes, then the bodies'
     /// pressure probes ([`Simulation::probe_names`] order).
+    /// Collective when decomposed: each probe is read on the rank whose
+    /// slab holds its point (its ghosts cover the kernel's reach).
     pub fn probe_values(&self) -> Vec<f64> {
         match &self.fluid {
             Some(f) => {
+                let mine = |x: &Vector<D>| {
+                    self.slabs
+                        .as_ref()
+                        .is_none_or(|s| s.owner_of(x[0]) == s.rank())
+                };
                 let mut v: Vec<f64> = self
                     .probes
                     .iter()
-                    .map(|p| f.probe_pressure(&p.point))
+                    .map(|p| {
+                        if mine(&p.point) {
+                            f.probe_pressure(&p.point)
+                        } else {
+                            0.0
+                        }
+                    })
                     .collect();
+                if let Some(s) = &self.slabs {
+                    s.comm().sum(&mut v);
+                }
                 v.extend(coupling::probe_pressures(f, &self.bodies));
                 v
             }
@@ -565,8 +594,11 @@ impl<const D: usize> Simulation<D> {
         v
     }
 
-    /// Particle counts: fluid, wall, dummy.
+    /// Particle counts: fluid, wall, dummy (of the whole domain).
     pub fn counts(&self) -> [usize; 3] {
+        if self.slabs.is_some() {
+            return self.whole_counts;
+        }
         let Some(f) = &self.fluid else {
             return [0; 3];
         };
@@ -576,6 +608,86 @@ impl<const D: usize> Simulation<D> {
             p.count(Kind::Wall),
             p.count(Kind::Dummy),
         ]
+    }
+
+    /// Spreads the fluid over the ranks of `comm` (issue 10): every rank
+    /// holds the same whole state (the case just built, or a checkpoint
+    /// read) and keeps its slab and its ghosts. Fluid-only cases: a case
+    /// with bodies is refused (the coupling across ranks is not built yet).
+    pub fn distribute(&mut self, comm: Box<dyn Comm>) -> Result<(), String> {
+        if comm.size() == 1 {
+            return Ok(());
+        }
+        if !self.bodies.is_empty() {
+            return Err(format!(
+                "this case has {} bodies; an MPI run takes fluid-only cases so far \
+                 (the coupling of structures across ranks is not built): run it in one process",
+                self.bodies.len()
+            ));
+        }
+        if self.retries > 0 {
+            // A retry rewinds one rank's state; the ranks would part.
+            self.retries = 0;
+        }
+        self.whole_counts = self.counts();
+        let Some(fluid) = &mut self.fluid else {
+            return Err("a structure-only case has no fluid to decompose".into());
+        };
+        let mut slabs = Slabs::for_fluid(comm, fluid);
+        slabs.split(&mut fluid.particles);
+        fluid.invalidate();
+        self.slabs = Some(slabs);
+        Ok(())
+    }
+
+    /// Whether this process writes the run's files (rank 0, or the only one).
+    pub fn is_root(&self) -> bool {
+        self.slabs.as_ref().is_none_or(|s| s.rank() == 0)
+    }
+
+    /// Whether `flag` holds on any rank (collective when decomposed): the
+    /// ranks agree on a signal or a wall-clock checkpoint.
+    pub fn any_rank(&self, flag: bool) -> bool {
+        match &self.slabs {
+            Some(s) => {
+                let mut v = [flag as u8 as f64];
+                s.comm().max(&mut v);
+                v[0] > 0.0
+            }
+            None => flag,
+        }
+    }
+
+    /// Runs `f` on a state holding the whole domain's particles: in one
+    /// process `self` itself; in a decomposed run (collective) rank 0 gets
+    /// the particles of every rank, gathered in id order, and the other
+    /// ranks get `None`. Frames and checkpoints are written through it, so
+    /// they look the same whatever the number of ranks.
+    pub fn on_whole<T>(&mut self, f: impl FnOnce(&mut Self) -> T) -> Option<T> {
+        let Some(slabs) = self.slabs.take() else {
+            return Some(f(self));
+        };
+        let local = self.fluid.take().expect("a decomposed run has fluid");
+        let out = domain::gather(&slabs, &local.particles).map(|whole| {
+            let (lo, hi) = local.grid.bounds();
+            let mut view = Fluid::new(
+                whole,
+                local.params.clone(),
+                local.ops.re,
+                local.ops.re_lap,
+                lo,
+                hi,
+            );
+            view.damping = local.damping.clone();
+            view.times = local.times;
+            self.fluid = Some(view);
+            let r = f(self);
+            self.fluid = None;
+            r
+        });
+        self.fluid = Some(local);
+        self.slabs = Some(slabs);
+        out
     }
 
     /// Estimated peak memory of a run (bytes): particle arrays, neighbour
