@@ -109,20 +109,34 @@ fn two_and_three_ranks_step_the_dam_break_as_one_process() {
 }
 
 /// Runs `case` (edited) on `ranks` thread ranks as `mps-fem run` does
-/// under mpirun: rank 0 writes `dir`, the others a scratch folder.
-fn run_on_ranks(case_file: &str, ranks: usize, dir: &std::path::Path, edit: fn(&mut Case)) {
+/// under mpirun: rank 0 writes `dir`, the others a scratch folder. With
+/// `resume`, goes on from the newest checkpoint in `dir` instead (as
+/// `mps-fem resume`). A checkpoint every 50 steps.
+fn run_on_ranks(
+    case_file: &str,
+    ranks: usize,
+    dir: &std::path::Path,
+    edit: fn(&mut Case),
+    resume: bool,
+) {
+    use mps_fem::checkpoint;
     use mps_fem::run::{self, RunOptions};
     let path = repo().join("cases").join(case_file);
     let mut case = Case::load(&path).unwrap();
     edit(&mut case);
     let text = toml::to_string(&case).unwrap();
+    let cp = resume.then(|| std::fs::read(&checkpoint::list(dir)[0].1).unwrap());
     let hs: Vec<_> = Threads::world(ranks)
         .into_iter()
         .map(|c| {
             let (case, text, path, dir) =
                 (case.clone(), text.clone(), path.clone(), dir.to_owned());
+            let cp = cp.clone();
             std::thread::spawn(move || {
                 let mut sim = Simulation::<2>::from_case(&case, &path).unwrap();
+                if let Some(b) = &cp {
+                    checkpoint::restore(b, &mut sim).unwrap();
+                }
                 sim.distribute(Box::new(c)).unwrap();
                 let scratch = tempfile::tempdir().unwrap();
                 let dir = if sim.is_root() {
@@ -130,18 +144,50 @@ fn run_on_ranks(case_file: &str, ranks: usize, dir: &std::path::Path, edit: fn(&
                 } else {
                     scratch.path().join("run")
                 };
-                run::prepare_folder(&dir).unwrap();
                 let opts = RunOptions {
                     quiet: true,
+                    checkpoint_steps: Some(50),
                     ..RunOptions::new(&case, text, &path)
                 };
-                run::run(&mut sim, &dir, &opts).unwrap()
+                match &cp {
+                    None => {
+                        run::prepare_folder(&dir).unwrap();
+                        run::run(&mut sim, &dir, &opts).unwrap()
+                    }
+                    Some(b) => {
+                        std::fs::create_dir_all(dir.join("frames")).unwrap();
+                        let (h, _) = checkpoint::decode_header(b).unwrap();
+                        run::resume(&mut sim, &dir, &opts, &h).unwrap()
+                    }
+                }
             })
         })
         .collect();
     for h in hs {
         assert_eq!(h.join().unwrap(), mps_fem::run::Outcome::Finished);
     }
+}
+
+/// The largest difference between two runs' probe histories, over the
+/// probes, as a fraction of rho g H of the hydrostatic tank.
+fn probe_differences(one: &std::path::Path, two: &std::path::Path) -> f64 {
+    let rgh = 1000.0 * 9.81 * 0.3;
+    let mut all = 0.0f64;
+    for name in ["quarter_depth", "half_depth", "three_quarter_depth"] {
+        let (pa, pb) = (probe_series(one, name), probe_series(two, name));
+        assert_eq!(pa.len(), pb.len(), "{name}: as many rows");
+        let worst = pa
+            .iter()
+            .zip(&pb)
+            .map(|(x, y)| {
+                assert!((x.0 - y.0).abs() < 1e-12, "the same times");
+                (x.1 - y.1).abs()
+            })
+            .fold(0.0, f64::max);
+        println!("{name}: largest difference {:.2e} of rho g H", worst / rgh);
+        all = all.max(worst / rgh);
+    }
+    all
 }
 
 /// A frame's positions in id order.
@@ -157,22 +203,25 @@ fn short(c: &mut Case) {
     c.simulation.end_time = 0.1;
 }
 
+fn longer(c: &mut Case) {
+    c.simulation.end_time = 0.2;
+}
+
 #[test]
 fn a_run_on_two_ranks_writes_the_run_folder_of_one_process() {
     let tmp = tempfile::tempdir().unwrap();
     let (one, two) = (tmp.path().join("one"), tmp.path().join("two"));
     run_case(&repo().join("cases/hydrostatic-2d.toml"), &one, short);
-    run_on_ranks("hydrostatic-2d.toml", 2, &two, short);
+    run_on_ranks("hydrostatic-2d.toml", 2, &two, short, false);
     // Frames: as many, each with the same particles at the same places.
     let (a, b) = (frames(&one), frames(&two));
     assert_eq!(a.len(), b.len());
     for (fa, fb) in a.iter().zip(&b) {
         assert_eq!(fa.step, fb.step);
         assert_eq!(fa.pos.len(), fb.pos.len());
-        let (xa, xb) = (by_id(fa), by_id(fb));
-        let dx = xa
+        let dx = by_id(fa)
             .iter()
-            .zip(&xb)
+            .zip(&by_id(fb))
             .map(|(p, q)| (0..3).map(|a| (p[a] - q[a]).abs()).fold(0.0, f64::max))
             .fold(0.0, f64::max);
         assert!(
@@ -181,20 +230,10 @@ fn a_run_on_two_ranks_writes_the_run_folder_of_one_process() {
             fa.step
         );
     }
-    // Probe histories within the PPE tolerance (1e-7 relative residual)
-    // of rho g h: 1e-6 of it.
-    for name in ["quarter_depth", "half_depth", "three_quarter_depth"] {
-        let (pa, pb) = (probe_series(&one, name), probe_series(&two, name));
-        assert_eq!(pa.len(), pb.len());
-        let rgh = 1000.0 * 9.81 * 0.3;
-        let worst = pa
-            .iter()
-            .zip(&pb)
-            .map(|(x, y)| (x.1 - y.1).abs())
-            .fold(0.0, f64::max);
-        println!("{name}: largest difference {:.2e} of rho g H", worst / rgh);
-        assert!(worst < 1e-6 * rgh, "{name} differs by {worst} Pa");
-    }
+    // Probe histories within ten times the PPE's relative tolerance
+    // (1e-7) of rho g H: the two runs differ only by the CG's iterates.
+    let worst = probe_differences(&one, &two);
+    assert!(worst < 1e-6, "probes differ by {worst:e} of rho g H");
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(two.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s["mpi"]["ranks"], 2);
@@ -209,4 +248,23 @@ fn a_run_on_two_ranks_writes_the_run_folder_of_one_process() {
         own.iter().sum::<u64>(),
         s["particles"]["total"].as_u64().unwrap()
     );
+}
+
+#[test]
+fn a_checkpoint_of_two_ranks_goes_on_on_three() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (one, many) = (tmp.path().join("one"), tmp.path().join("many"));
+    run_case(&repo().join("cases/hydrostatic-2d.toml"), &one, longer);
+    run_on_ranks("hydrostatic-2d.toml", 2, &many, short, false);
+    run_on_ranks("hydrostatic-2d.toml", 3, &many, longer, true);
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(many.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["mpi"]["ranks"], 3);
+    assert_eq!(s["steps"], 200);
+    assert_eq!(frames(&many).len(), frames(&one).len());
+    // The resumed run rebuilds its neighbour lists at the checkpoint's
+    // positions (one process keeps those of the last search, at r*): the
+    // same tolerance still holds.
+    let worst = probe_differences(&one, &many);
+    assert!(worst < 1e-6, "probes differ by {worst:e} of rho g H");
 }
