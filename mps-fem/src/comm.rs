@@ -200,14 +200,25 @@ mod mpi_comm {
             .collect()
     }
 
+    /// Splits a received buffer by counts, dropping each message's lead
+    /// byte (see [`framed`]).
     fn split(buf: Vec<u8>, counts: &[Count]) -> Vec<Vec<u8>> {
         let mut out = Vec::with_capacity(counts.len());
         let mut at = 0usize;
         for &c in counts {
-            out.push(buf[at..at + c as usize].to_vec());
+            out.push(buf[at + 1..at + c as usize].to_vec());
             at += c as usize;
         }
         out
+    }
+
+    /// A message with one lead byte: Open MPI refuses a collective whose
+    /// buffers are all empty (MPI_ERR_ARG), as a step's "no error" is.
+    fn framed(m: &[u8]) -> Vec<u8> {
+        let mut v = Vec::with_capacity(m.len() + 1);
+        v.push(1);
+        v.extend_from_slice(m);
+        v
     }
 
     impl Comm for Mpi {
@@ -218,6 +229,7 @@ mod mpi_comm {
             self.world.size() as usize
         }
         fn exchange(&self, out: Vec<Vec<u8>>) -> Vec<Vec<u8>> {
+            let out: Vec<Vec<u8>> = out.iter().map(|m| framed(m)).collect();
             let send_counts: Vec<Count> = out.iter().map(|m| m.len() as Count).collect();
             let mut recv_counts = vec![0 as Count; self.size()];
             self.world
@@ -235,6 +247,7 @@ mod mpi_comm {
             split(recv, &recv_counts)
         }
         fn all_gather(&self, mine: Vec<u8>) -> Vec<Vec<u8>> {
+            let mine = framed(&mine);
             let n = mine.len() as Count;
             let mut counts = vec![0 as Count; self.size()];
             self.world.all_gather_into(&n, &mut counts[..]);
@@ -249,6 +262,7 @@ mod mpi_comm {
         }
         fn gather(&self, mine: Vec<u8>) -> Option<Vec<Vec<u8>>> {
             let root = self.world.process_at_rank(0);
+            let mine = framed(&mine);
             let n = mine.len() as Count;
             if self.rank() == 0 {
                 let mut counts = vec![0 as Count; self.size()];
