@@ -268,3 +268,33 @@ fn a_checkpoint_of_two_ranks_goes_on_on_three() {
     let worst = probe_differences(&one, &many);
     assert!(worst < 1e-6, "probes differ by {worst:e} of rho g H");
 }
+
+#[test]
+fn two_ranks_deflect_the_hydrostatic_plate_as_one_process() {
+    // The cut between the two slabs falls across the plate: each rank
+    // sums the wall pressures it owns, and both step the same beam.
+    fn short(c: &mut Case) {
+        c.simulation.end_time = 0.3;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let (one, two) = (tmp.path().join("one"), tmp.path().join("two"));
+    run_case(&repo().join("cases/hydrostatic-plate.toml"), &one, short);
+    run_on_ranks("hydrostatic-plate.toml", 2, &two, short, false);
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(two.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["mpi"]["ranks"], 2);
+    let (a, b) = (node_series(&one, "mid", 1), node_series(&two, "mid", 1));
+    assert_eq!(a.len(), b.len());
+    let peak = a.iter().map(|v| v.1.abs()).fold(0.0, f64::max);
+    let worst = a
+        .iter()
+        .zip(&b)
+        .map(|(x, y)| (x.1 - y.1).abs())
+        .fold(0.0, f64::max);
+    println!(
+        "plate: mid-span deflection peak {peak:.3e} m, runs apart by {:.2e} of it",
+        worst / peak
+    );
+    // Issue 10: the structure's deflections within 0.1 %.
+    assert!(worst <= 1e-3 * peak, "deflections apart by {worst:e} m");
+}

@@ -190,20 +190,28 @@ fn a_run_on_two_ranks_resumes_on_three_and_on_one() {
 }
 
 #[test]
-fn a_case_with_bodies_is_refused_on_several_ranks() {
+fn two_ranks_deflect_the_hydrostatic_plate_as_one_process() {
     let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("x");
-    let o = mpirun(
-        2,
-        &[
-            "run",
-            &case("hydrostatic-plate.toml"),
-            "--out",
-            out.to_str().unwrap(),
-        ],
+    let (a, b) = (tmp.path().join("one"), tmp.path().join("two"));
+    let c = case("hydrostatic-plate.toml");
+    one(&["run", &c, "--out", a.to_str().unwrap()]);
+    ok(mpirun(2, &["run", &c, "--out", b.to_str().unwrap()]));
+    // The plate's own measure (issue 5, `mps_fem::accuracy::plate`): the
+    // mean mid-span deflection over the last 30 % of the run. Step by
+    // step the histories part like the tank's (0.5 % of the peak at 1 s;
+    // tests/decomposition.rs checks the first 0.3 s step by step).
+    let case = mps_fem::case::Case::load(Path::new(&c)).unwrap();
+    let (x, y) = (
+        mps_fem::accuracy::plate(&a, &case).unwrap(),
+        mps_fem::accuracy::plate(&b, &case).unwrap(),
     );
-    assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("fluid-only"), "{err}");
-    assert!(err.contains("hydrostatic-plate.toml"), "{err}");
+    let apart = (x.deflection - y.deflection).abs() / x.deflection.abs();
+    println!(
+        "plate: mean deflection {:.5e} m (one process), {:.5e} m (2 ranks): {:.3} % apart",
+        x.deflection,
+        y.deflection,
+        100.0 * apart
+    );
+    // Issue 10: the structure's deflections within 0.1 %.
+    assert!(apart <= 1e-3);
 }

@@ -20,10 +20,12 @@
 
 use crate::body::{Body, ElasticModel};
 use crate::case::{BodyKind, BodySpec, CaseError};
+use crate::domain::Partition;
 use crate::fluid::Fluid;
 use crate::hexahedron::shape_functions;
 use crate::particle_set::{kind as psk, ParticleSet};
 use crate::particles::{Kind, NO_BODY, NO_WALL};
+use crate::pressure::OneRank;
 use crate::vector::Vector;
 use nalgebra::{Matrix3, Vector3};
 use std::path::Path;
@@ -788,27 +790,68 @@ fn probe_particles(
 /// The current pressure (Pa) at each of the bodies' pressure probes: the
 /// mean over its wall particles, in body then probe order.
 pub fn probe_pressures<const D: usize>(fluid: &Fluid<D>, bodies: &[Body]) -> Vec<f64> {
-    let mut out = Vec::new();
+    probe_pressures_in(fluid, bodies, &OneRank)
+}
+
+/// [`probe_pressures`] on the ranks of a decomposed run (collective): each
+/// rank sums the probe particles it owns.
+pub fn probe_pressures_in<const D: usize>(
+    fluid: &Fluid<D>,
+    bodies: &[Body],
+    part: &dyn Partition<D>,
+) -> Vec<f64> {
+    let mut sums = Vec::new();
+    let mut counts = Vec::new();
     for b in bodies {
         let Some(bd) = &b.boundary else { continue };
         for (_, ids) in &bd.probes {
-            let sum: f64 = ids
-                .iter()
-                .map(|&n| fluid.particles.pressure[fluid.index_of(bd.particles[n].id)])
-                .sum();
-            out.push(sum / ids.len().max(1) as f64);
+            sums.push(
+                ids.iter()
+                    .map(|&n| owned_pressure(fluid, part, bd.particles[n].id))
+                    .sum::<f64>(),
+            );
+            counts.push(ids.len().max(1) as f64);
         }
     }
-    out
+    part.sum(&mut sums);
+    sums.iter().zip(&counts).map(|(s, c)| s / c).collect()
+}
+
+/// The pressure of particle `id` where this rank owns it, else 0 (so that
+/// a sum over the ranks counts it once).
+fn owned_pressure<const D: usize>(fluid: &Fluid<D>, part: &dyn Partition<D>, id: u32) -> f64 {
+    match fluid.local_index(id) {
+        Some(k) if part.owned(k) => fluid.particles.pressure[k],
+        _ => 0.0,
+    }
 }
 
 /// Adds the fluid step's wall pressures to each body's sums (Eq. 23).
 pub fn accumulate<const D: usize>(fluid: &Fluid<D>, bodies: &mut [Body]) {
+    accumulate_in(fluid, bodies, &OneRank)
+}
+
+/// [`accumulate`] on the ranks of a decomposed run (collective): the wall
+/// pressures of the particles each rank owns, summed over the ranks, so
+/// every rank's bodies hold the same sums and step alike.
+pub fn accumulate_in<const D: usize>(
+    fluid: &Fluid<D>,
+    bodies: &mut [Body],
+    part: &dyn Partition<D>,
+) {
+    let mut p: Vec<f64> = bodies
+        .iter()
+        .filter_map(|b| b.boundary.as_ref())
+        .flat_map(|bd| bd.particles.iter().filter(|bp| bp.wall))
+        .map(|bp| owned_pressure(fluid, part, bp.id))
+        .collect();
+    part.sum(&mut p);
+    let mut p = p.into_iter();
     for b in bodies {
         let Some(bd) = &mut b.boundary else { continue };
         for bp in &mut bd.particles {
             if bp.wall {
-                bp.pressure_sum += fluid.particles.pressure[fluid.index_of(bp.id)];
+                bp.pressure_sum += p.next().expect("one pressure a wall particle");
             }
         }
         bd.samples += 1;
@@ -1070,24 +1113,40 @@ pub fn fluid_loads(
 /// rigid kinematics (rigid bodies) or the displacement over the structural
 /// step `dt` (beams, solids). Returns the largest speed.
 pub fn move_boundary<const D: usize>(fluid: &mut Fluid<D>, body: &mut Body, dt: f64) -> f64 {
+    move_boundary_in(fluid, body, dt, &OneRank)
+}
+
+/// [`move_boundary`] on the ranks of a decomposed run (collective): each
+/// rank moves the copies it holds (its own and its ghosts) alike; the
+/// largest speed is the ranks' largest.
+pub fn move_boundary_in<const D: usize>(
+    fluid: &mut Fluid<D>,
+    body: &mut Body,
+    dt: f64,
+    part: &dyn Partition<D>,
+) -> f64 {
     let Some(bd) = &body.boundary else {
         return 0.0;
     };
     let u = body.elastic.as_ref().map(|e| e.displacement());
     let mut vmax = 0.0f64;
     for bp in &bd.particles {
+        let Some(k) = fluid.local_index(bp.id) else {
+            continue;
+        };
         let (x, _, _) = placement(body, bp, u.as_deref());
         let v = if body.elastic.is_none() {
             body.rigid.velocity_at(&bp.offset)
         } else {
-            let k = fluid.index_of(bp.id);
             (x - to3(&fluid.particles.pos[k])) / dt
         };
-        let k = fluid.index_of(bp.id);
         fluid.particles.pos[k] = from3::<D>(&x);
         fluid.particles.vel[k] = from3::<D>(&v);
         vmax = vmax.max(v.norm());
     }
+    let mut m = [vmax];
+    part.max(&mut m);
+    let vmax = m[0];
     if let Some(bd) = &mut body.boundary {
         bd.max_speed = vmax;
     }

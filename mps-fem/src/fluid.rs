@@ -240,6 +240,19 @@ impl<const D: usize> Fluid<D> {
         }
     }
 
+    /// Current array index of the particle with id `id` if this rank
+    /// holds it (always in one process).
+    pub fn local_index(&self, id: u32) -> Option<usize> {
+        if self.have_list {
+            match self.index_of_id.get(id as usize) {
+                Some(&k) if k != NOT_HERE => Some(k as usize),
+                _ => None,
+            }
+        } else {
+            self.particles.id.iter().position(|&i| i == id)
+        }
+    }
+
     /// Whether a neighbour list is built (false before the first step).
     pub fn has_list(&self) -> bool {
         self.have_list
@@ -273,7 +286,7 @@ impl<const D: usize> Fluid<D> {
 
     /// [`Fluid::search`] on one rank of a decomposed domain: the partition
     /// hears of the new order.
-    pub fn search_in<P: Partition<D>>(&mut self, part: &mut P) -> Result<(), StepError> {
+    pub fn search_in<P: Partition<D> + ?Sized>(&mut self, part: &mut P) -> Result<(), StepError> {
         let t = Instant::now();
         let built = self.grid.build(&self.particles.pos);
         part.agree(built.map_err(|e| self.left_domain(e.index)))?;
@@ -349,7 +362,7 @@ impl<const D: usize> Fluid<D> {
     /// their owners at r* before the search, the ghosts take their owners'
     /// values after each phase that changes what neighbours read, the PPE
     /// is solved across the ranks, and the step's sums are global.
-    pub fn step_in<P: Partition<D>>(
+    pub fn step_in<P: Partition<D> + ?Sized>(
         &mut self,
         dt: f64,
         part: &mut P,

@@ -439,7 +439,12 @@ impl Ppe {
     /// are refreshed before each product, every dot product is summed over
     /// the ranks, and the ghosts of `x` hold their owners' solution at the
     /// end.
-    pub fn solve_on(&mut self, tol: f64, max_iter: usize, ranks: &dyn Ranks) -> SolveReport {
+    pub fn solve_on<R: Ranks + ?Sized>(
+        &mut self,
+        tol: f64,
+        max_iter: usize,
+        ranks: &R,
+    ) -> SolveReport {
         let done = SolveReport {
             iterations: 0,
             relative_residual: 0.0,
@@ -470,13 +475,13 @@ impl Ppe {
     }
 
     /// `q = A x` for the current `x` (its ghosts refreshed first).
-    fn residual_product(&mut self, ranks: &dyn Ranks) {
+    fn residual_product<R: Ranks + ?Sized>(&mut self, ranks: &R) {
         ranks.ghosts(&self.unknown, &mut self.x);
         Self::matvec_dot(&self.row_start, &self.col, &self.val, &self.x, &mut self.q);
     }
 
     /// `q = A p` (ghosts of p refreshed first) and the global `p . q`.
-    fn direction_product(&mut self, ranks: &dyn Ranks) -> f64 {
+    fn direction_product<R: Ranks + ?Sized>(&mut self, ranks: &R) -> f64 {
         ranks.ghosts(&self.unknown, &mut self.p);
         let mut pq = [Self::matvec_dot(
             &self.row_start,
@@ -503,12 +508,12 @@ impl Ppe {
     }
 
     /// Jacobi-preconditioned CG.
-    fn solve_jacobi(
+    fn solve_jacobi<R: Ranks + ?Sized>(
         &mut self,
         tol: f64,
         max_iter: usize,
         bnorm: f64,
-        ranks: &dyn Ranks,
+        ranks: &R,
     ) -> SolveReport {
         let m = self.rows;
         self.residual_product(ranks);
@@ -570,12 +575,12 @@ impl Ppe {
     /// CG preconditioned by one multigrid cycle per iteration (flexible CG
     /// when the cycle is a K-cycle). With ghosts, each rank's cycle works
     /// on its own block (block Jacobi across ranks).
-    fn solve_multigrid(
+    fn solve_multigrid<R: Ranks + ?Sized>(
         &mut self,
         tol: f64,
         max_iter: usize,
         bnorm: f64,
-        ranks: &dyn Ranks,
+        ranks: &R,
     ) -> SolveReport {
         let m = self.rows;
         if self.key.len() != m {

@@ -6,10 +6,10 @@ use crate::body::Body;
 use crate::case::{build_body, Case, CaseError};
 use crate::comm::Comm;
 use crate::coupling::{self, Coupling, InterfaceLoads};
-use crate::domain::{self, Slabs};
+use crate::domain::{self, Partition, Slabs};
 use crate::fluid::{Fluid, FluidParams, StepError, StepReport};
 use crate::particles::Kind;
-use crate::pressure::SolveReport;
+use crate::pressure::{OneRank, SolveReport};
 use crate::scene::Scene;
 use crate::vector::Vector;
 use crate::waves::WaveMaker;
@@ -405,9 +405,16 @@ impl<const D: usize> Simulation<D> {
         let mut omega = self.coupling.relaxation;
         let mut prev: Option<Vec<f64>> = None;
         let t = self.time;
+        let slabs0 = self.slabs.take();
+        let mut one = OneRank;
         for it in 0..max_it {
             let mut fluid = fluid0.clone();
             let mut bodies = bodies0.clone();
+            let mut slabs = slabs0.clone();
+            let part: &mut dyn Partition<D> = match &mut slabs {
+                Some(s) => s,
+                None => &mut one,
+            };
             drive(&self.wave_maker, &mut bodies, t, dt);
             for (b, f) in bodies.iter_mut().zip(&trial) {
                 let external = if b.boundary.is_some() {
@@ -417,10 +424,16 @@ impl<const D: usize> Simulation<D> {
                 };
                 b.step(t, dt, external)
                     .map_err(|e| StepError::Structure(e.to_string()))?;
-                coupling::move_boundary(&mut fluid, b, dt);
+                coupling::move_boundary_in(&mut fluid, b, dt, part);
             }
-            let rep = fluid.step(dt)?;
-            coupling::accumulate(&fluid, &mut bodies);
+            let rep = match fluid.step_in(dt, part) {
+                Ok(r) => r,
+                Err(e) => {
+                    self.slabs = slabs0;
+                    return Err(e);
+                }
+            };
+            coupling::accumulate_in(&fluid, &mut bodies, part);
             let mut r = Vec::new();
             let (mut rn, mut fnorm) = (0.0, 0.0);
             let mut measured = Vec::new();
@@ -448,6 +461,7 @@ impl<const D: usize> Simulation<D> {
                 }
                 self.fluid = Some(fluid);
                 self.bodies = bodies;
+                self.slabs = slabs;
                 return Ok(rep);
             }
             if let Some(p) = &prev {
@@ -479,7 +493,12 @@ impl<const D: usize> Simulation<D> {
     /// 23-24) and their boundary particles move.
     fn coupled_structures(&mut self, dt: f64) -> Result<(), StepError> {
         let fluid = self.fluid.as_mut().expect("a coupled case has fluid");
-        coupling::accumulate(fluid, &mut self.bodies);
+        let mut one = OneRank;
+        let part: &mut dyn Partition<D> = match &mut self.slabs {
+            Some(s) => s,
+            None => &mut one,
+        };
+        coupling::accumulate_in(fluid, &mut self.bodies, part);
         let c = &mut self.coupling;
         c.count += 1;
         c.elapsed += dt;
@@ -518,7 +537,7 @@ impl<const D: usize> Simulation<D> {
             let before = b.boundary.as_ref().map_or(0.0, |bd| bd.max_speed);
             b.step(t0, dts, external)
                 .map_err(|e| StepError::Structure(e.to_string()))?;
-            let after = coupling::move_boundary(fluid, b, dts);
+            let after = coupling::move_boundary_in(fluid, b, dts, part);
             // Added-mass instability: the structure's speed jumping by a
             // large factor from one structural step to the next.
             let floor = 1e-3 * dp / dts;
@@ -576,7 +595,12 @@ impl<const D: usize> Simulation<D> {
                 if let Some(s) = &self.slabs {
                     s.comm().sum(&mut v);
                 }
-                v.extend(coupling::probe_pressures(f, &self.bodies));
+                let one = OneRank;
+                let part: &dyn Partition<D> = match &self.slabs {
+                    Some(s) => s,
+                    None => &one,
+                };
+                v.extend(coupling::probe_pressures_in(f, &self.bodies, part));
                 v
             }
             None => Vec::new(),
@@ -612,18 +636,14 @@ impl<const D: usize> Simulation<D> {
 
     /// Spreads the fluid over the ranks of `comm` (issue 10): every rank
     /// holds the same whole state (the case just built, or a checkpoint
-    /// read) and keeps its slab and its ghosts. Fluid-only cases: a case
-    /// with bodies is refused (the coupling across ranks is not built yet).
+    /// read) and keeps its slab and its ghosts. The structures stay whole
+    /// on every rank: each rank sums the wall pressures of the boundary
+    /// particles it owns, the sums are added over the ranks, and every
+    /// rank steps the same structures from the same loads to the same
+    /// bits (in place of a reduce to one rank and a broadcast back).
     pub fn distribute(&mut self, comm: Box<dyn Comm>) -> Result<(), String> {
         if comm.size() == 1 {
             return Ok(());
-        }
-        if !self.bodies.is_empty() {
-            return Err(format!(
-                "this case has {} bodies; an MPI run takes fluid-only cases so far \
-                 (the coupling of structures across ranks is not built): run it in one process",
-                self.bodies.len()
-            ));
         }
         if self.retries > 0 {
             // A retry rewinds one rank's state; the ranks would part.
