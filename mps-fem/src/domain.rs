@@ -20,6 +20,10 @@ use crate::vector::Vector;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
+/// Edge of the PPE's coarse cells across ranks, in particle spacings
+/// ([`crate::pressure::Coarse`]).
+pub const COARSE_SPACINGS: f64 = 8.0;
+
 /// Which per-step fields a ghost refresh copies from the owners.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Refresh(u8);
@@ -437,6 +441,15 @@ impl<const D: usize> Ranks for Slabs<D> {
     fn sum(&self, v: &mut [f64]) {
         Traffic::add(&self.traffic.reductions, 1);
         self.comm.sum(v);
+    }
+
+    fn size(&self) -> usize {
+        self.comm.size()
+    }
+
+    fn all_gather(&self, mine: Vec<u8>) -> Vec<Vec<u8>> {
+        Traffic::add(&self.traffic.reductions, 1);
+        self.comm.all_gather(mine)
     }
 
     fn ghosts(&self, unknown: &[u32], x: &mut [f64]) {

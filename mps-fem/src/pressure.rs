@@ -30,6 +30,14 @@ pub trait Ranks: Sync {
     /// Fills the ghost entries of an unknown vector `x` (indices past the
     /// rows) with their owners' values; `unknown` maps particles to unknowns.
     fn ghosts(&self, unknown: &[u32], x: &mut [f64]);
+    /// How many ranks share the system.
+    fn size(&self) -> usize {
+        1
+    }
+    /// Every rank's `mine`, by rank, on every rank.
+    fn all_gather(&self, mine: Vec<u8>) -> Vec<Vec<u8>> {
+        vec![mine]
+    }
 }
 
 /// One process: no ghosts, nothing to add.
@@ -39,6 +47,39 @@ pub struct OneRank;
 impl Ranks for OneRank {
     fn sum(&self, _: &mut [f64]) {}
     fn ghosts(&self, _: &[u32], _: &mut [f64]) {}
+}
+
+/// The coarse level that ties the ranks' preconditioners together: each
+/// rank's multigrid sees only its own block (block Jacobi), which leaves
+/// the smooth error across the cuts to the CG (4 iterations became 18.5
+/// on the 1 m dam break over 2 ranks). The unknowns are aggregated into
+/// cubic cells of a global grid, the Galerkin operator A_c = P^T A P of
+/// the piecewise-constant P is gathered and factored on every rank, and
+/// each CG iteration adds P A_c^-1 P^T r to the multigrid's correction
+/// (two-level additive Schwarz: symmetric, one more global sum).
+#[derive(Clone, Debug, Default)]
+pub struct Coarse {
+    /// Edge of a coarse cell (m); 0 switches the level off.
+    pub size: f64,
+    /// Cell id of each unknown (rows, then ghosts), at assembly.
+    cell: Vec<u64>,
+    /// Coarse unknown of each row.
+    of_row: Vec<u32>,
+    /// The cells of the factored operator (global, sorted) and its age in
+    /// solves.
+    ids: Vec<u64>,
+    age: usize,
+    chol: Option<crate::sparse::Cholesky>,
+}
+
+/// Solves a coarse operator serves before it is rebuilt.
+pub const COARSE_REBUILD: usize = 10;
+
+/// A cell id from per-axis cell coordinates (21 bits each, offset).
+fn coarse_cell(c: &[i64]) -> u64 {
+    c.iter().enumerate().fold(0u64, |id, (a, &x)| {
+        id | (((x + (1 << 20)).clamp(0, (1 << 21) - 1) as u64) << (21 * a))
+    })
 }
 
 /// Rows per parallel task in the solver: small systems run on one thread.
@@ -129,6 +170,8 @@ pub struct Ppe {
     block: (Vec<u32>, Vec<u32>, Vec<f64>),
     /// Spatial dimension of the last assembly.
     dim: usize,
+    /// The ranks' coarse level (off in one process).
+    pub coarse: Coarse,
     // CG work vectors.
     r: Vec<f64>,
     z: Vec<f64>,
@@ -323,6 +366,18 @@ impl Ppe {
         if multigrid && m > 0 {
             self.key = Self::cell_keys(pos, particle, &near, self.aggregate_size);
         }
+        if self.coarse.size > 0.0 {
+            let h = self.coarse.size;
+            self.coarse.cell = self
+                .particle
+                .par_iter()
+                .map(|&i| {
+                    let p = &pos[i as usize];
+                    let c: Vec<i64> = (0..D).map(|a| (p[a] / h).floor() as i64).collect();
+                    coarse_cell(&c)
+                })
+                .collect();
+        }
         self.block = if multigrid && !ghosts.is_empty() {
             self.owned_block()
         } else {
@@ -351,6 +406,95 @@ impl Ppe {
             .map(|(&c, &v)| if c < m { v } else { 0.0 })
             .collect();
         (self.row_start.clone(), col, val)
+    }
+
+    /// Gathers and factors the coarse operator P^T A P (collective), or
+    /// keeps the last one: it is rebuilt every [`COARSE_REBUILD`] solves,
+    /// or sooner when some row's cell is new (particles move a fraction
+    /// of a cell a step, so an older operator still preconditions well).
+    fn coarse_setup<R: Ranks + ?Sized>(&mut self, ranks: &R) {
+        let c = &mut self.coarse;
+        let index = |ids: &[u64], id: u64| ids.binary_search(&id).ok();
+        let missing = (0..self.rows).any(|k| index(&c.ids, c.cell[k]).is_none());
+        let mut due = [f64::from(u8::from(
+            missing || c.age >= COARSE_REBUILD || c.chol.is_none(),
+        ))];
+        ranks.sum(&mut due);
+        if due[0] == 0.0 {
+            c.age += 1;
+            let ids = &c.ids;
+            c.of_row = (0..self.rows)
+                .map(|k| index(ids, c.cell[k]).expect("checked") as u32)
+                .collect();
+            return;
+        }
+        // Local cells, then each row's sums per neighbouring cell.
+        let mut local = c.cell.clone();
+        local.sort_unstable();
+        local.dedup();
+        let at: Vec<u32> = c
+            .cell
+            .par_iter()
+            .map(|&id| local.binary_search(&id).expect("a local cell") as u32)
+            .collect();
+        let mut acc: Vec<Vec<(u32, f64)>> = vec![Vec::new(); local.len()];
+        for k in 0..self.rows {
+            let row = &mut acc[at[k] as usize];
+            for e in self.row_start[k] as usize..self.row_start[k + 1] as usize {
+                let j = at[self.col[e] as usize];
+                match row.iter_mut().find(|(cj, _)| *cj == j) {
+                    Some((_, v)) => *v += self.val[e],
+                    None => row.push((j, self.val[e])),
+                }
+            }
+        }
+        let mut mine = Vec::new();
+        for (i, row) in acc.iter().enumerate() {
+            for &(j, v) in row {
+                mine.extend_from_slice(&local[i].to_le_bytes());
+                mine.extend_from_slice(&local[j as usize].to_le_bytes());
+                mine.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        let all = ranks.all_gather(mine);
+        let word = |b: &[u8], at: usize| u64::from_le_bytes(b[at..at + 8].try_into().expect("8"));
+        let mut ids: Vec<u64> = all
+            .iter()
+            .flat_map(|b| b.chunks_exact(24).map(|t| word(t, 0)))
+            .collect();
+        ids.sort_unstable();
+        ids.dedup();
+        let mut t = crate::sparse::Triplets::new(ids.len());
+        for b in &all {
+            for e in b.chunks_exact(24) {
+                let v = f64::from_le_bytes(e[16..24].try_into().expect("8"));
+                let (i, j) = (index(&ids, word(e, 0)), index(&ids, word(e, 8)));
+                t.add(i.expect("gathered"), j.expect("gathered"), v);
+            }
+        }
+        let a = crate::sparse::Csr::from_triplets(&t);
+        c.chol = crate::sparse::Cholesky::factor(&a).ok();
+        c.of_row = (0..self.rows)
+            .map(|k| index(&ids, c.cell[k]).expect("gathered") as u32)
+            .collect();
+        c.ids = ids;
+        c.age = 0;
+    }
+
+    /// z += P A_c^-1 P^T r (collective).
+    fn coarse_correct<R: Ranks + ?Sized>(&mut self, ranks: &R) {
+        let Some(ch) = &mut self.coarse.chol else {
+            return;
+        };
+        let mut rc = vec![0.0; ch.n()];
+        for (k, &c) in self.coarse.of_row.iter().enumerate() {
+            rc[c as usize] += self.r[k];
+        }
+        ranks.sum(&mut rc);
+        ch.solve_in_place(&mut rc);
+        for (k, &c) in self.coarse.of_row.iter().enumerate() {
+            self.z[k] += rc[c as usize];
+        }
     }
 
     /// Morton keys of the unknowns' cells on a grid of edge `size`, or of
@@ -601,6 +745,10 @@ impl Ppe {
             }
         };
         self.mg.setup(a, &self.diag, &self.key, self.dim.max(1));
+        let two_level = self.coarse.size > 0.0 && ranks.size() > 1;
+        if two_level {
+            self.coarse_setup(ranks);
+        }
         ranks.ghosts(&self.unknown, &mut self.x);
         Self::matvec_dot(&self.row_start, &self.col, &self.val, &self.x, &mut self.q);
         // r = b - A x.
@@ -640,6 +788,9 @@ impl Ppe {
                 }
             };
             self.mg.apply(a, &self.r, &mut self.z);
+            if two_level {
+                self.coarse_correct(ranks);
+            }
             let (r, z, q) = (&self.r, &self.z, &self.q);
             let mut s: [f64; 2] = if flexible && it > 0 {
                 reduce::sum2(m, |k| (r[k] * z[k], z[k] * q[k])).into()

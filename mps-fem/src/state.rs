@@ -653,6 +653,8 @@ impl<const D: usize> Simulation<D> {
         let Some(fluid) = &mut self.fluid else {
             return Err("a structure-only case has no fluid to decompose".into());
         };
+        // The ranks' PPE coarse level: cells of 8 spacings.
+        fluid.ppe.coarse.size = domain::COARSE_SPACINGS * fluid.params.l0;
         let mut slabs = Slabs::for_fluid(comm, fluid);
         slabs.split(&mut fluid.particles);
         fluid.invalidate();
