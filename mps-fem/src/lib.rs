@@ -34,6 +34,11 @@
 //! [`sections`] derives beam section properties from particle sets
 //! (beam-props, Eqs. 25-27).
 //!
+//! Beyond one machine (issue 10): [`comm`] passes the messages (one
+//! process, threads as ranks, or MPI with the `mpi` feature) and
+//! [`domain`] spreads the fluid over ranks in slabs with ghosts; the PPE's
+//! solver runs across them ([`pressure::Ppe::solve_on`]).
+//!
 //! Post-processing of run folders (post): [`series`] reads the whole frames
 //! and the case as run; [`probes`] (the solver's probe definition, shared),
 //! [`gauges`] (free-surface elevation), [`deformation`] (delta_max and
