@@ -28,6 +28,8 @@ fn run(fluid: &Fluid<2>, ranks: usize, steps: usize, dt: f64) -> (Particles<2>, 
         .map(|c| {
             let mut f = fluid.clone();
             std::thread::spawn(move || {
+                // As Simulation::distribute does: the PPE's coarse level.
+                f.ppe.coarse.size = mps_fem::domain::COARSE_SPACINGS * f.params.l0;
                 let mut slabs = Slabs::for_fluid(Box::new(c), &f);
                 slabs.split(&mut f.particles);
                 f.invalidate();

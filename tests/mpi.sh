@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The MPI tests (issue 10), where Open MPI is present: builds mps-fem with
-# the `mpi` feature into target/mpi and runs tests/mpi.rs, which launches
+# the `mpi` feature into target/mpi (or $CARGO_TARGET_DIR) and runs tests/mpi.rs, which launches
 # `mpirun -np 2` and `-np 3` against one process. Installs Open MPI and
 # libclang from Debian's packages when they are missing and apt-get can.
 # The default suite (tests/run.sh) needs none of this.
@@ -16,4 +16,4 @@ if ! command -v mpirun >/dev/null || ! command -v mpicc >/dev/null; then
 fi
 # Open MPI refuses root without these (containers, CI machines).
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
-cargo test --release -p mps-fem --features mpi --target-dir target/mpi --test mpi -- --test-threads 1 "$@"
+cargo test --release -p mps-fem --features mpi --target-dir "${CARGO_TARGET_DIR:-target/mpi}" --test mpi -- --test-threads 1 "$@"
