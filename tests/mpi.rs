@@ -215,3 +215,42 @@ fn two_ranks_deflect_the_hydrostatic_plate_as_one_process() {
     // Issue 10: the structure's deflections within 0.1 %.
     assert!(apart <= 1e-3);
 }
+
+/// A frame's positions in id order.
+fn by_id(f: &mps_fem::frame::Frame) -> Vec<[f64; 3]> {
+    let mut v = vec![[f64::NAN; 3]; f.id.len()];
+    for (k, &id) in f.id.iter().enumerate() {
+        v[id as usize] = f.pos[k];
+    }
+    v
+}
+
+#[test]
+fn two_ranks_break_the_3d_dam_as_one_process() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b) = (tmp.path().join("one"), tmp.path().join("two"));
+    let c = case("dam-break-3d.toml");
+    one(&["run", &c, "--out", a.to_str().unwrap(), "--end", "0.02"]);
+    ok(mpirun(
+        2,
+        &["run", &c, "--out", b.to_str().unwrap(), "--end", "0.02"],
+    ));
+    let (fa, fb) = (frames(&a), frames(&b));
+    assert_eq!(fa.len(), fb.len());
+    let dp = mps_fem::case::Case::load(Path::new(&c)).unwrap().dp();
+    for (x, y) in fa.iter().zip(&fb) {
+        assert_eq!(x.pos.len(), y.pos.len(), "the same particle count");
+        let dx = by_id(x)
+            .iter()
+            .zip(&by_id(y))
+            .map(|(p, q)| (0..3).map(|k| (p[k] - q[k]).abs()).fold(0.0, f64::max))
+            .fold(0.0, f64::max);
+        println!(
+            "3D dam break, step {}: positions {:.1e} dp apart",
+            x.step,
+            dx / dp
+        );
+        // Within a millionth of dp over the first 0.02 s (measured 4e-9).
+        assert!(dx < 1e-6 * dp);
+    }
+}
