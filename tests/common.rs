@@ -229,3 +229,22 @@ pub fn run_quiet(bin: &str, case: &Path, run: &Path) -> std::process::Output {
         .output()
         .unwrap()
 }
+
+/// A frame's positions in id order.
+pub fn by_id(f: &Frame) -> Vec<[f64; 3]> {
+    let mut v = vec![[f64::NAN; 3]; f.id.len()];
+    for (k, &id) in f.id.iter().enumerate() {
+        v[id as usize] = f.pos[k];
+    }
+    v
+}
+
+/// The largest coordinate difference (m) of the same particles in two
+/// frames.
+pub fn positions_apart(a: &Frame, b: &Frame) -> f64 {
+    by_id(a)
+        .iter()
+        .zip(&by_id(b))
+        .map(|(p, q)| (0..3).map(|k| (p[k] - q[k]).abs()).fold(0.0, f64::max))
+        .fold(0.0, f64::max)
+}

@@ -192,15 +192,6 @@ fn probe_differences(one: &std::path::Path, two: &std::path::Path) -> f64 {
     all
 }
 
-/// A frame's positions in id order.
-fn by_id(f: &mps_fem::frame::Frame) -> Vec<[f64; 3]> {
-    let mut v = vec![[f64::NAN; 3]; f.id.len()];
-    for (k, &id) in f.id.iter().enumerate() {
-        v[id as usize] = f.pos[k];
-    }
-    v
-}
-
 fn short(c: &mut Case) {
     c.simulation.end_time = 0.1;
 }
@@ -209,23 +200,28 @@ fn longer(c: &mut Case) {
     c.simulation.end_time = 0.2;
 }
 
-#[test]
-fn a_run_on_two_ranks_writes_the_run_folder_of_one_process() {
+/// The still tank to `edit`'s end in one process (into `one`) and to 0.1
+/// s on two thread ranks (into `two`), in a temporary folder.
+fn tank_on_one_and_two(
+    edit: fn(&mut Case),
+) -> (tempfile::TempDir, std::path::PathBuf, std::path::PathBuf) {
     let tmp = tempfile::tempdir().unwrap();
     let (one, two) = (tmp.path().join("one"), tmp.path().join("two"));
-    run_case(&repo().join("cases/hydrostatic-2d.toml"), &one, short);
+    run_case(&repo().join("cases/hydrostatic-2d.toml"), &one, edit);
     run_on_ranks("hydrostatic-2d.toml", 2, &two, short, false);
+    (tmp, one, two)
+}
+
+#[test]
+fn a_run_on_two_ranks_writes_the_run_folder_of_one_process() {
+    let (_tmp, one, two) = tank_on_one_and_two(short);
     // Frames: as many, each with the same particles at the same places.
     let (a, b) = (frames(&one), frames(&two));
     assert_eq!(a.len(), b.len());
     for (fa, fb) in a.iter().zip(&b) {
         assert_eq!(fa.step, fb.step);
         assert_eq!(fa.pos.len(), fb.pos.len());
-        let dx = by_id(fa)
-            .iter()
-            .zip(&by_id(fb))
-            .map(|(p, q)| (0..3).map(|a| (p[a] - q[a]).abs()).fold(0.0, f64::max))
-            .fold(0.0, f64::max);
+        let dx = positions_apart(fa, fb);
         assert!(
             dx < 1e-6 * 0.01,
             "positions differ by {dx} m at step {}",
@@ -236,8 +232,7 @@ fn a_run_on_two_ranks_writes_the_run_folder_of_one_process() {
     // (1e-7) of rho g H: the two runs differ only by the CG's iterates.
     let worst = probe_differences(&one, &two);
     assert!(worst < 1e-6, "probes differ by {worst:e} of rho g H");
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(two.join("summary.json")).unwrap()).unwrap();
+    let s = summary(&two);
     assert_eq!(s["mpi"]["ranks"], 2);
     assert_eq!(s["status"], "finished");
     let own: Vec<u64> = s["mpi"]["own_particles"]
@@ -254,13 +249,9 @@ fn a_run_on_two_ranks_writes_the_run_folder_of_one_process() {
 
 #[test]
 fn a_checkpoint_of_two_ranks_goes_on_on_three() {
-    let tmp = tempfile::tempdir().unwrap();
-    let (one, many) = (tmp.path().join("one"), tmp.path().join("many"));
-    run_case(&repo().join("cases/hydrostatic-2d.toml"), &one, longer);
-    run_on_ranks("hydrostatic-2d.toml", 2, &many, short, false);
+    let (_tmp, one, many) = tank_on_one_and_two(longer);
     run_on_ranks("hydrostatic-2d.toml", 3, &many, longer, true);
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(many.join("summary.json")).unwrap()).unwrap();
+    let s = summary(&many);
     assert_eq!(s["mpi"]["ranks"], 3);
     assert_eq!(s["steps"], 200);
     assert_eq!(frames(&many).len(), frames(&one).len());
@@ -282,8 +273,7 @@ fn two_ranks_deflect_the_hydrostatic_plate_as_one_process() {
     let (one, two) = (tmp.path().join("one"), tmp.path().join("two"));
     run_case(&repo().join("cases/hydrostatic-plate.toml"), &one, short);
     run_on_ranks("hydrostatic-plate.toml", 2, &two, short, false);
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(two.join("summary.json")).unwrap()).unwrap();
+    let s = summary(&two);
     assert_eq!(s["mpi"]["ranks"], 2);
     let (a, b) = (node_series(&one, "mid", 1), node_series(&two, "mid", 1));
     assert_eq!(a.len(), b.len());

@@ -44,10 +44,6 @@ fn ok(o: std::process::Output) {
     );
 }
 
-fn summary(dir: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
-}
-
 /// Largest difference of the probe columns of two runs (Pa).
 fn probes_apart(a: &Path, b: &Path) -> f64 {
     let (ha, ra) = read_csv(&a.join("probes.csv"));
@@ -60,8 +56,46 @@ fn probes_apart(a: &Path, b: &Path) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// Asserts the probe histories of the still tank within ten times the
+/// PPE's relative tolerance (1e-7) of rho g H (probes.csv keeps 7 digits:
+/// its rounding is 3e-7 of rho g H).
+fn probes_within_ppe_tolerance(a: &Path, b: &Path, what: &str) {
+    let rgh = 1000.0 * 9.81 * 0.3;
+    let d = probes_apart(a, b);
+    println!("{what}: probes apart by {:.2e} of rho g H", d / rgh);
+    assert!(d < 1e-6 * rgh, "{what}: probes apart by {d} Pa");
+}
+
 fn case(name: &str) -> String {
     repo().join("cases").join(name).display().to_string()
+}
+
+/// Runs `cases/NAME` (with `extra` options) in one process into `one` and
+/// on two ranks into `two`, in a temporary folder.
+fn one_and_two(
+    name: &str,
+    extra: &[&str],
+) -> (tempfile::TempDir, std::path::PathBuf, std::path::PathBuf) {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b) = (tmp.path().join("one"), tmp.path().join("two"));
+    let c = case(name);
+    let args = |dir: &Path| {
+        let mut v = vec![
+            "run".to_string(),
+            c.clone(),
+            "--out".into(),
+            dir.display().to_string(),
+        ];
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v
+    };
+    let (va, vb) = (args(&a), args(&b));
+    one(&va.iter().map(String::as_str).collect::<Vec<_>>());
+    ok(mpirun(
+        2,
+        &vb.iter().map(String::as_str).collect::<Vec<_>>(),
+    ));
+    (tmp, a, b)
 }
 
 /// Mean of each probe column over t >= t0, with its standard error (the
@@ -94,34 +128,15 @@ fn means(dir: &Path, t0: f64) -> Vec<(f64, f64)> {
 
 #[test]
 fn two_ranks_hold_the_hydrostatic_tank_as_one_process() {
-    let tmp = tempfile::tempdir().unwrap();
-    let (a, b) = (tmp.path().join("one"), tmp.path().join("two"));
-    let c = case("hydrostatic-2d.toml");
-    one(&["run", &c, "--out", a.to_str().unwrap(), "--end", "0.2"]);
-    ok(mpirun(
-        2,
-        &["run", &c, "--out", b.to_str().unwrap(), "--end", "0.2"],
-    ));
+    let (_tmp, a, b) = one_and_two("hydrostatic-2d.toml", &["--end", "0.2"]);
     assert_eq!(summary(&b)["mpi"]["ranks"], 2);
     assert_eq!(summary(&a)["particles"], summary(&b)["particles"]);
-    // Within ten times the PPE's relative tolerance (1e-7) of rho g H
-    // (probes.csv keeps 7 digits: its rounding is 3e-7 of rho g H).
-    let rgh = 1000.0 * 9.81 * 0.3;
-    let d = probes_apart(&a, &b);
-    println!(
-        "hydrostatic, 0.2 s: probes apart by {:.2e} of rho g H",
-        d / rgh
-    );
-    assert!(d < 1e-6 * rgh);
+    probes_within_ppe_tolerance(&a, &b, "hydrostatic, 0.2 s");
 }
 
 #[test]
 fn two_ranks_hold_the_tank_for_two_seconds_with_the_same_mean_pressures() {
-    let tmp = tempfile::tempdir().unwrap();
-    let (a, b) = (tmp.path().join("one"), tmp.path().join("two"));
-    let c = case("hydrostatic-2d.toml");
-    one(&["run", &c, "--out", a.to_str().unwrap()]);
-    ok(mpirun(2, &["run", &c, "--out", b.to_str().unwrap()]));
+    let (_tmp, a, b) = one_and_two("hydrostatic-2d.toml", &[]);
     // The hydrostatic check's own measure (issue 2: the time average over
     // the second second, within 3 % of rho g h): the two averages of the
     // noisy signals agree within three standard errors of their
@@ -137,11 +152,7 @@ fn two_ranks_hold_the_tank_for_two_seconds_with_the_same_mean_pressures() {
 
 #[test]
 fn two_ranks_break_the_dam_as_one_process_and_stay_balanced() {
-    let tmp = tempfile::tempdir().unwrap();
-    let (a, b) = (tmp.path().join("one"), tmp.path().join("two"));
-    let c = case("dam-break-2d.toml");
-    one(&["run", &c, "--out", a.to_str().unwrap()]);
-    ok(mpirun(2, &["run", &c, "--out", b.to_str().unwrap()]));
+    let (_tmp, a, b) = one_and_two("dam-break-2d.toml", &[]);
     let (fa, fb) = (frames(&a), frames(&b));
     assert_eq!(fa.len(), fb.len());
     let dp = 0.00365;
@@ -180,27 +191,17 @@ fn a_run_on_two_ranks_resumes_on_three_and_on_one() {
     let (la, lb) = (fa.last().unwrap(), fb.last().unwrap());
     assert_eq!((la.step, la.pos.len()), (lb.step, lb.pos.len()));
     assert_eq!(fb.len(), fa.len() + 1);
-    let rgh = 1000.0 * 9.81 * 0.3;
-    let d = probes_apart(&a, &b);
-    println!(
-        "resumed 2 -> 3 -> 1 ranks: probes apart by {:.2e} of rho g H",
-        d / rgh
-    );
-    assert!(d < 1e-6 * rgh);
+    probes_within_ppe_tolerance(&a, &b, "resumed 2 -> 3 -> 1 ranks");
 }
 
 #[test]
 fn two_ranks_deflect_the_hydrostatic_plate_as_one_process() {
-    let tmp = tempfile::tempdir().unwrap();
-    let (a, b) = (tmp.path().join("one"), tmp.path().join("two"));
-    let c = case("hydrostatic-plate.toml");
-    one(&["run", &c, "--out", a.to_str().unwrap()]);
-    ok(mpirun(2, &["run", &c, "--out", b.to_str().unwrap()]));
+    let (_tmp, a, b) = one_and_two("hydrostatic-plate.toml", &[]);
     // The plate's own measure (issue 5, `mps_fem::accuracy::plate`): the
     // mean mid-span deflection over the last 30 % of the run. Step by
     // step the histories part like the tank's (0.5 % of the peak at 1 s;
     // tests/decomposition.rs checks the first 0.3 s step by step).
-    let case = mps_fem::case::Case::load(Path::new(&c)).unwrap();
+    let case = mps_fem::case::Case::load(Path::new(&case("hydrostatic-plate.toml"))).unwrap();
     let (x, y) = (
         mps_fem::accuracy::plate(&a, &case).unwrap(),
         mps_fem::accuracy::plate(&b, &case).unwrap(),
@@ -216,35 +217,17 @@ fn two_ranks_deflect_the_hydrostatic_plate_as_one_process() {
     assert!(apart <= 1e-3);
 }
 
-/// A frame's positions in id order.
-fn by_id(f: &mps_fem::frame::Frame) -> Vec<[f64; 3]> {
-    let mut v = vec![[f64::NAN; 3]; f.id.len()];
-    for (k, &id) in f.id.iter().enumerate() {
-        v[id as usize] = f.pos[k];
-    }
-    v
-}
-
 #[test]
 fn two_ranks_break_the_3d_dam_as_one_process() {
-    let tmp = tempfile::tempdir().unwrap();
-    let (a, b) = (tmp.path().join("one"), tmp.path().join("two"));
-    let c = case("dam-break-3d.toml");
-    one(&["run", &c, "--out", a.to_str().unwrap(), "--end", "0.02"]);
-    ok(mpirun(
-        2,
-        &["run", &c, "--out", b.to_str().unwrap(), "--end", "0.02"],
-    ));
+    let (_tmp, a, b) = one_and_two("dam-break-3d.toml", &["--end", "0.02"]);
     let (fa, fb) = (frames(&a), frames(&b));
     assert_eq!(fa.len(), fb.len());
-    let dp = mps_fem::case::Case::load(Path::new(&c)).unwrap().dp();
+    let dp = mps_fem::case::Case::load(Path::new(&case("dam-break-3d.toml")))
+        .unwrap()
+        .dp();
     for (x, y) in fa.iter().zip(&fb) {
         assert_eq!(x.pos.len(), y.pos.len(), "the same particle count");
-        let dx = by_id(x)
-            .iter()
-            .zip(&by_id(y))
-            .map(|(p, q)| (0..3).map(|k| (p[k] - q[k]).abs()).fold(0.0, f64::max))
-            .fold(0.0, f64::max);
+        let dx = positions_apart(x, y);
         println!(
             "3D dam break, step {}: positions {:.1e} dp apart",
             x.step,

@@ -75,6 +75,29 @@ pub struct Coarse {
 /// Solves a coarse operator serves before it is rebuilt.
 pub const COARSE_REBUILD: usize = 10;
 
+/// The matrix a rank's multigrid works on: the whole system in one
+/// process, the rows' own block when there are ghost columns.
+fn own_block<'a>(
+    row_start: &'a [u32],
+    col: &'a [u32],
+    val: &'a [f64],
+    block: &'a (Vec<u32>, Vec<u32>, Vec<f64>),
+) -> CsrRef<'a> {
+    if block.0.is_empty() {
+        CsrRef {
+            row_start,
+            col,
+            val,
+        }
+    } else {
+        CsrRef {
+            row_start: &block.0,
+            col: &block.1,
+            val: &block.2,
+        }
+    }
+}
+
 /// A cell id from per-axis cell coordinates (21 bits each, offset).
 fn coarse_cell(c: &[i64]) -> u64 {
     c.iter().enumerate().fold(0u64, |id, (a, &x)| {
@@ -179,6 +202,30 @@ pub struct Ppe {
     q: Vec<f64>,
 }
 
+/// Where a CG stops: `|r| <= tol |b|` (`bnorm` = |b|) or `max_iter`.
+#[derive(Clone, Copy, Debug)]
+struct Goal {
+    tol: f64,
+    max_iter: usize,
+    bnorm: f64,
+}
+
+impl Goal {
+    /// Whether the CG goes on after `it` iterations at residual `rnorm`.
+    fn going(&self, rnorm: f64, it: usize) -> bool {
+        rnorm > self.tol * self.bnorm && it < self.max_iter && rnorm.is_finite()
+    }
+
+    fn report(&self, rnorm: f64, it: usize) -> SolveReport {
+        let rel = rnorm / self.bnorm;
+        SolveReport {
+            iterations: it,
+            relative_residual: rel,
+            converged: rel <= self.tol,
+        }
+    }
+}
+
 /// How one solve went.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct SolveReport {
@@ -189,36 +236,13 @@ pub struct SolveReport {
 }
 
 impl Ppe {
-    /// Assembles the system. `is_unknown(i)` selects the unknowns,
+    /// Assembles the system. `is_unknown(i)` selects the unknowns and
+    /// `is_row(i)` those that are equations here (in one process all of
+    /// them; on a rank of a decomposed domain its own particles', numbered
+    /// first, the ghosts' unknowns being columns numbered after them);
     /// `in_laplacian(j)` the particles that count in a Laplacian sum (the
     /// unknowns and the Dirichlet surface particles), `rhs_of(i)` gives the
     /// right-hand side of the scaled equation and `guess(i)` the warm start.
-    #[allow(clippy::too_many_arguments)]
-    pub fn assemble<const D: usize>(
-        &mut self,
-        pos: &[Vector<D>],
-        nl: &NeighbourList,
-        re_lap: f64,
-        is_unknown: impl Fn(usize) -> bool + Sync,
-        in_laplacian: impl Fn(usize) -> bool + Sync,
-        rhs_of: impl Fn(usize) -> f64 + Sync,
-        guess: impl Fn(usize) -> f64 + Sync,
-    ) {
-        self.assemble_rows(
-            pos,
-            nl,
-            re_lap,
-            is_unknown,
-            |_| true,
-            in_laplacian,
-            rhs_of,
-            guess,
-        );
-    }
-
-    /// [`Ppe::assemble`] on one rank of a decomposed domain: rows only for
-    /// the unknowns with `is_row(i)` (the rank's own particles), numbered
-    /// first; the other unknowns (ghosts) are columns, numbered after them.
     #[allow(clippy::too_many_arguments)]
     pub fn assemble_rows<const D: usize>(
         &mut self,
@@ -610,9 +634,14 @@ impl Ppe {
             self.x.iter_mut().for_each(|x| *x = 0.0);
             return done;
         }
+        let goal = Goal {
+            tol,
+            max_iter,
+            bnorm,
+        };
         let rep = match self.solver {
-            PpeSolver::Jacobi => self.solve_jacobi(tol, max_iter, bnorm, ranks),
-            PpeSolver::Multigrid => self.solve_multigrid(tol, max_iter, bnorm, ranks),
+            PpeSolver::Jacobi => self.solve_jacobi(goal, ranks),
+            PpeSolver::Multigrid => self.solve_multigrid(goal, ranks),
         };
         ranks.ghosts(&self.unknown, &mut self.x);
         rep
@@ -652,13 +681,7 @@ impl Ppe {
     }
 
     /// Jacobi-preconditioned CG.
-    fn solve_jacobi<R: Ranks + ?Sized>(
-        &mut self,
-        tol: f64,
-        max_iter: usize,
-        bnorm: f64,
-        ranks: &R,
-    ) -> SolveReport {
+    fn solve_jacobi<R: Ranks + ?Sized>(&mut self, goal: Goal, ranks: &R) -> SolveReport {
         let m = self.rows;
         self.residual_product(ranks);
         // r = b - A x, z = D^-1 r, p = z.
@@ -681,7 +704,7 @@ impl Ppe {
         let [mut rz, rr0] = s;
         let mut rnorm = rr0.sqrt();
         let mut it = 0;
-        while rnorm > tol * bnorm && it < max_iter && rnorm.is_finite() {
+        while goal.going(rnorm, it) {
             let pq = self.direction_product(ranks);
             let alpha = rz / pq;
             // x += alpha p, r -= alpha q, z = D^-1 r; r.z and r.r.
@@ -708,49 +731,25 @@ impl Ppe {
             rnorm = rr.sqrt();
             it += 1;
         }
-        let rel = rnorm / bnorm;
-        SolveReport {
-            iterations: it,
-            relative_residual: rel,
-            converged: rel <= tol,
-        }
+        goal.report(rnorm, it)
     }
 
     /// CG preconditioned by one multigrid cycle per iteration (flexible CG
     /// when the cycle is a K-cycle). With ghosts, each rank's cycle works
     /// on its own block (block Jacobi across ranks).
-    fn solve_multigrid<R: Ranks + ?Sized>(
-        &mut self,
-        tol: f64,
-        max_iter: usize,
-        bnorm: f64,
-        ranks: &R,
-    ) -> SolveReport {
+    fn solve_multigrid<R: Ranks + ?Sized>(&mut self, goal: Goal, ranks: &R) -> SolveReport {
         let m = self.rows;
         if self.key.len() != m {
             // Assembled without keys (multigrid switched on after assembly).
             self.key = (0..m as u64).collect();
         }
-        let a = if self.block.0.is_empty() {
-            CsrRef {
-                row_start: &self.row_start,
-                col: &self.col,
-                val: &self.val,
-            }
-        } else {
-            CsrRef {
-                row_start: &self.block.0,
-                col: &self.block.1,
-                val: &self.block.2,
-            }
-        };
+        let a = own_block(&self.row_start, &self.col, &self.val, &self.block);
         self.mg.setup(a, &self.diag, &self.key, self.dim.max(1));
         let two_level = self.coarse.size > 0.0 && ranks.size() > 1;
         if two_level {
             self.coarse_setup(ranks);
         }
-        ranks.ghosts(&self.unknown, &mut self.x);
-        Self::matvec_dot(&self.row_start, &self.col, &self.val, &self.x, &mut self.q);
+        self.residual_product(ranks);
         // r = b - A x.
         let rhs = &self.rhs;
         let q = &self.q;
@@ -773,20 +772,8 @@ impl Ppe {
         // beta = -alpha z.q_old / r.z_old, using r_new = r_old - alpha q_old:
         // z.r_old = z.r + alpha z.q_old.
         let flexible = self.mg.kcycle;
-        while rnorm > tol * bnorm && it < max_iter && rnorm.is_finite() {
-            let a = if self.block.0.is_empty() {
-                CsrRef {
-                    row_start: &self.row_start,
-                    col: &self.col,
-                    val: &self.val,
-                }
-            } else {
-                CsrRef {
-                    row_start: &self.block.0,
-                    col: &self.block.1,
-                    val: &self.block.2,
-                }
-            };
+        while goal.going(rnorm, it) {
+            let a = own_block(&self.row_start, &self.col, &self.val, &self.block);
             self.mg.apply(a, &self.r, &mut self.z);
             if two_level {
                 self.coarse_correct(ranks);
@@ -829,12 +816,7 @@ impl Ppe {
             rnorm = s[1].sqrt();
             it += 1;
         }
-        let rel = rnorm / bnorm;
-        SolveReport {
-            iterations: it,
-            relative_residual: rel,
-            converged: rel <= tol,
-        }
+        goal.report(rnorm, it)
     }
 
     /// Bytes held by the system.
@@ -881,7 +863,16 @@ mod tests {
                 ..Ppe::default()
             };
             ppe.solver = PpeSolver::Jacobi;
-            ppe.assemble(&pos, &nl, re, |_| true, |_| true, |_| 1.0, |_| 0.0);
+            ppe.assemble_rows(
+                &pos,
+                &nl,
+                re,
+                |_| true,
+                |_| true,
+                |_| true,
+                |_| 1.0,
+                |_| 0.0,
+            );
             ppe.diag[ppe.unknown[i] as usize]
         };
         let tol = 1e-12 * n0;
@@ -929,11 +920,12 @@ mod tests {
             solver,
             ..Ppe::default()
         };
-        ppe.assemble(
+        ppe.assemble_rows(
             &pos,
             &nl,
             re,
             |i| !boundary(i),
+            |_| true,
             |_| true,
             |i| 1.0 + ((i % n) as f64 * 0.3).sin(),
             |_| 0.0,
@@ -1090,11 +1082,12 @@ mod tests {
             ppe.mg.coarsest = coarsest;
             ppe.mg.kcycle = kcycle;
             // With only nearest neighbours and W = w1: w1 (2 p_i - p_{i-1} - p_{i+1}) = 1.
-            ppe.assemble(
+            ppe.assemble_rows(
                 &pos,
                 &nl,
                 1.5,
                 |i| i > 0 && i < n - 1,
+                |_| true,
                 |_| true,
                 |_| 1.0,
                 |_| 0.0,
