@@ -263,7 +263,6 @@ impl<const D: usize> Slabs<D> {
         let me = self.rank();
         let keep: Vec<bool> = xs.iter().map(|&x| self.owner_of(x) == me).collect();
         keep_only(p, &keep);
-        self.ghost = vec![false; p.len()];
         self.build_ghosts(p);
         self.last_counts = self.counts();
     }
@@ -355,7 +354,8 @@ impl<const D: usize> Slabs<D> {
         self.ghost.clear();
         self.ghost.resize(own, false);
         self.ghost.resize(p.len(), true);
-        self.index_lists(&p.id.clone());
+        // The local indices of the lists follow at the neighbour search
+        // that comes next ([`Partition::reordered`]).
     }
 
     /// Local indices of the send and receive lists from the ids.
@@ -470,9 +470,9 @@ impl<const D: usize> Partition<D> for Slabs<D> {
         // Drop the ghosts.
         let keep: Vec<bool> = self.ghost.iter().map(|g| !g).collect();
         keep_only(p, &keep);
-        self.ghost = vec![false; p.len()];
-        let counts = self.counts();
-        if imbalance(&counts) > self.threshold {
+        // Until this migration each rank owns what it owned at the last
+        // one: its counts are those.
+        if imbalance(&self.last_counts) > self.threshold {
             self.rebalance(p);
         }
         // Migrate the particles outside this slab.
@@ -496,7 +496,6 @@ impl<const D: usize> Partition<D> for Slabs<D> {
         for b in self.comm.exchange(out) {
             unpack(&b, p);
         }
-        self.ghost = vec![false; p.len()];
         self.build_ghosts(p);
         self.last_counts = self.counts();
         self.worst_imbalance = self.worst_imbalance.max(imbalance(&self.last_counts));

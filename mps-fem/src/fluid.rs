@@ -229,15 +229,7 @@ impl<const D: usize> Fluid<D> {
     /// Current array index of the particle with stable id `id` (valid after
     /// a neighbour search; ids are dense).
     pub fn index_of(&self, id: u32) -> usize {
-        if self.have_list {
-            self.index_of_id[id as usize] as usize
-        } else {
-            self.particles
-                .id
-                .iter()
-                .position(|&i| i == id)
-                .expect("a particle id")
-        }
+        self.local_index(id).expect("a particle id")
     }
 
     /// Current array index of the particle with id `id` if this rank
