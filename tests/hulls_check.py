@@ -72,6 +72,7 @@ TOL_KV_DIM = 0.01      # brief: L, B, D within 1 % of Table 3
 TOL_WG_DISP = 0.01     # brief: Wigley displacement within 1 % of (4/9) L B T
 TOL_COUNT = 0.005      # issue 4: filled-lattice count = trimesh contains count within 0.5 %
 TOL_AREA = 0.03        # issue 4: section areas within 3 % away from the ends ...
+TOL_WALL_FORCE = 0.01  # wall areas: hydrostatic force within 1 % of rho g V (Archimedes; mps-fem's voxel test)
 END_MARGIN = 0.10      # ... here: leaving out the first and last 10 % of the length
 DENSITY = 945.0        # paper, Section 4.2.1: density of the ship model, kg/m^3
 NODES = 30
@@ -476,6 +477,53 @@ def check_count(rep, name, mesh, vtu, origin, dp):
               f"{n} vs {ref} ({100 * (n - ref) / max(ref, 1):+.3f} %), dp {dp:g}, origin {origin.tolist()}")
 
 
+def waterline(name, mesh):
+    """The level the hull floats at in these checks: kvlcc2-like its 0.2 m
+    design draft above the keel, Wigley z = 0 (its design waterline), the
+    box half its height."""
+    lo, hi = mesh.bounds[0][2], mesh.bounds[1][2]
+    return {"kvlcc2-like": lo + KV["T"], "wigley": 0.0}.get(name, 0.5 * (lo + hi))
+
+
+def check_wall_areas(rep, name, mesh, vtu, dp, strict):
+    """(c) mps-gen's wall areas against trimesh: the area vectors of a
+    closed hull sum to zero (up to slivers thinner than dp, which hold no
+    lattice point: 1e-4 of the area), and the hydrostatic pressure at each
+    wall particle's face (half a dp out along its normal) times its area
+    vector gives Archimedes' force rho g V(below the waterline) within 1 %
+    (strict: at the section check's spacing, 55 cells across the beam;
+    reported only at 0.025, where the Wigley hull's fine ends are thinner
+    than dp: -1.4 %)."""
+    try:
+        pts, arrays, _ = read_vtu(vtu)
+    except VtuError as e:
+        rep.check(False, f"{name}: mps-gen wrote a readable VTU", str(e))
+        return
+    area, normal, kind = arrays.get("area"), arrays.get("normal"), arrays.get("kind")
+    if not rep.check(area is not None and normal is not None, f"{name}: VTU has point arrays 'area' and 'normal'",
+                     f"arrays {sorted(arrays)}"):
+        return
+    wall = kind == 1
+    a = area[wall]
+    total = np.abs(a.sum(0)).max()
+    rep.check(total <= 1e-4 * mesh.area, f"{name}: wall area vectors sum to zero (closed hull), dp {dp:g}",
+              f"|sum| {total:.2e} m^2 of {mesh.area:.4f} m^2")
+    level = waterline(name, mesh)
+    face_z = pts[wall, 2] + 0.5 * dp * normal[wall, 2]
+    rho_g = 1000.0 * 9.81
+    fz = float((-rho_g * np.clip(level - face_z, 0.0, None) * a[:, 2]).sum())
+    fz_dp2 = float((-rho_g * np.clip(level - face_z, 0.0, None) * dp * dp * normal[wall, 2]).sum())
+    exact = rho_g * clipped_volume(mesh, level)
+    err = fz / exact - 1.0
+    detail = (f"{fz:.2f} vs {exact:.2f} N ({100 * err:+.3f} %; dp^2 along the normal "
+              f"{100 * (fz_dp2 / exact - 1):+.2f} %), dp {dp:g}")
+    if strict:
+        rep.check(abs(err) <= TOL_WALL_FORCE,
+                  f"{name}: hydrostatic force on the wall areas = rho g V below z = {level:g} within 1 %", detail)
+    else:
+        print(f"       {name}: hydrostatic force on the wall areas against rho g V: {detail} (reported only)")
+
+
 def check_beam(rep, name, mesh, vtu, beam_props, dp, work, strict):
     """(b) beam-props section areas of the filled set against trimesh sections."""
     csv = os.path.join(work, f"{name}-beam-{dp:g}.csv")
@@ -572,6 +620,7 @@ def check_tools(rep, meshes, hulls_dir, mps_gen, beam_props, dp, dp_beam, work):
         vtu, origin = generate(rep, name, hull, mesh, mps_gen, dp, work)
         if vtu:
             check_count(rep, name, mesh, vtu, origin, dp)
+            check_wall_areas(rep, name, mesh, vtu, dp, strict=dp_b == dp)
             if dp_beam != dp:
                 check_beam(rep, name, mesh, vtu, beam_props, dp, work, strict=False)
         if name == "kvlcc2-like" and vtu:
@@ -579,6 +628,8 @@ def check_tools(rep, meshes, hulls_dir, mps_gen, beam_props, dp, dp_beam, work):
         if dp_b != dp:
             vtu, _ = generate(rep, name, hull, mesh, mps_gen, dp_b, work)
         if vtu:
+            if dp_b != dp:
+                check_wall_areas(rep, name, mesh, vtu, dp_b, strict=True)
             check_beam(rep, name, mesh, vtu, beam_props, dp_b, work, strict=True)
 
 
@@ -610,7 +661,23 @@ kind = kind[inside]
 drop = float(os.environ.get("FAKE_DROP", "0"))
 if drop:
     pts, kind = pts[int(drop * len(pts)):], kind[int(drop * len(kind)):]
-hc.write_vtu(out, pts, {{"kind": kind}}, {{"dp": np.array([dp])}}, binary=os.environ.get("FAKE_BINARY") == "1")
+# body fitting and wall areas as mps-gen documents them: each wall particle
+# moved to 0.5 dp below its nearest surface point, each piece of the surface
+# (faces cut to edges under dp / 2) to the nearest wall particle
+from scipy.spatial import cKDTree
+w = kind == 1
+q, _, tri = trimesh.proximity.closest_point(mesh, pts[w])
+nrm = np.zeros_like(pts); nrm[w] = mesh.face_normals[tri]
+pts = pts.copy(); pts[w] = q - 0.5 * dp * nrm[w]
+fine = mesh.subdivide_to_size(0.5 * dp)
+pieces = fine.area_faces[:, None] * fine.face_normals
+if os.environ.get("FAKE_WALL_AREA") == "dp2":
+    area = np.zeros_like(pts); area[w] = dp * dp * nrm[w]
+else:
+    _, near = cKDTree(pts[w]).query(fine.triangles_center)
+    aw = np.zeros((w.sum(), 3)); np.add.at(aw, near, pieces)
+    area = np.zeros_like(pts); area[w] = aw
+hc.write_vtu(out, pts, {{"kind": kind, "normal": nrm, "area": area}}, {{"dp": np.array([dp])}}, binary=os.environ.get("FAKE_BINARY") == "1")
 print(f"fake mps-gen: {{len(pts)}} particles", file=sys.stderr)
 '''
 
@@ -738,6 +805,7 @@ def self_test(rep, meshes, hulls_dir, dp, dp_beam):
         # the checks must catch wrong tools
         for env, label, must_fail in (({"FAKE_DROP": "0.01"}, "1 % of the particles missing", "particle count"),
                                       ({"FAKE_AREA_SCALE": "1.05"}, "areas 5 % high", "section areas"),
+                                      ({"FAKE_WALL_AREA": "dp2"}, "dp^2 along the normal as wall areas", "hydrostatic force"),
                                       ({"FAKE_BINARY": "1"}, "binary VTU (no failure expected)", None)):
             os.environ.update(env)
             try:

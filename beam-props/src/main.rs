@@ -45,6 +45,11 @@ struct Cli {
     /// keel); needs the interior (mps-gen --fill).
     #[arg(long)]
     draft: Option<f64>,
+    /// With --draft: make each slice as heavy as the water it displaces at
+    /// the draft (a model ballasted to its buoyancy, which still water does
+    /// not bend) instead of density x area (Eq. 26); the same total mass.
+    #[arg(long, requires = "draft")]
+    balanced: bool,
     /// Water density for --draft (kg/m^3).
     #[arg(long, default_value_t = 1000.0)]
     water_density: f64,
@@ -73,6 +78,10 @@ fn main() -> ExitCode {
     };
     let density = match (cli.density, cli.draft) {
         (Some(r), None) => Density::Given(r),
+        (None, Some(d)) if cli.balanced => Density::Balanced {
+            draft: d,
+            water_density: cli.water_density,
+        },
         (None, Some(d)) => Density::Draft {
             draft: d,
             water_density: cli.water_density,

@@ -4,12 +4,14 @@
 # particles, mps-fem on the case, post for ParaView files (and probes,
 # deformation, motions, gauges and their charts).
 #
-# Usage: bash cases/kvlcc2-solitary/run.sh [--dp DP] [--out DIR] [--end T] [--threads N] [--quick]
+# Usage: bash cases/kvlcc2-solitary/run.sh [--dp DP] [--out DIR] [--end T] [--threads N] [--mass M] [--quick]
 #   --dp DP      particle spacing (default 0.05; the paper's is 0.025, about 10^6 particles)
 #   --out DIR    output folder (default runs/kvlcc2-solitary): ship.vtu, beam.csv, case.toml
 #                and the run folder DIR/run; nothing is written into the repository
 #   --end T      end time (s, default the case's 5.0: the crest passes the stern at about 4.3 s)
 #   --threads N  threads of mps-fem (default: all cores)
+#   --mass M     the beam's mass per length: shell (Eq. 26, the shell at one density) or
+#                balanced (each slice the water it displaces at the draft); default balanced
 #   --quick      a smoke test: dp 0.1, end 0.1 s (the pipeline test)
 # The binaries: $MPS_FEM_BIN, else $CARGO_TARGET_DIR/release, else target/release
 # (built with cargo when one is missing).
@@ -20,18 +22,25 @@ dp=0.05
 out=runs/kvlcc2-solitary
 end=""
 threads=()
-usage() { sed -n '7,15p' "$0" | sed 's/^# \{0,1\}//' >&2; }
+mass=balanced
+usage() { sed -n '7,17p' "$0" | sed 's/^# \{0,1\}//' >&2; }
 while [ $# -gt 0 ]; do
   case "$1" in
     --dp) dp="${2:?--dp needs a value}"; shift 2 ;;
     --out) out="${2:?--out needs a folder}"; shift 2 ;;
     --end) end="${2:?--end needs a time}"; shift 2 ;;
     --threads) threads=(--threads "${2:?--threads needs a number}"); shift 2 ;;
+    --mass) mass="${2:?--mass needs shell or balanced}"; shift 2 ;;
     --quick) dp=0.1; end=0.1; shift ;;
     -h|--help) usage; exit 0 ;;
     *) echo "error: unknown option '$1'" >&2; usage; exit 2 ;;
   esac
 done
+case "$mass" in
+  shell) mass_opt=() ;;
+  balanced) mass_opt=(--balanced) ;;
+  *) echo "error: --mass $mass: use shell or balanced" >&2; exit 2 ;;
+esac
 # The case's lengths are multiples of 0.1 m: dp must divide 0.1.
 if ! awk -v d="$dp" 'BEGIN { n = 0.1 / d; exit !(d > 0 && n >= 1 && (n - int(n + 0.5))^2 < 1e-12) }'; then
   echo "error: --dp $dp: use a spacing that divides 0.1 m (0.1, 0.05, 0.025, 0.02, ...)" >&2
@@ -70,10 +79,10 @@ echo "== 2/4 beam-props: $nodes nodes, density for the 0.2 m draft" >&2
 # fill the 0.29 m deep hull, and beam-props reads a filled set of the same
 # hull at dp = 0.025 instead (the paper's resolution, same placement).
 if awk -v d="$dp" 'BEGIN { exit !(d <= 0.025 + 1e-12) }'; then
-  "$bin/beam-props" "$out/ship.vtu" --nodes "$nodes" --draft 0.2 --kinds boundary -o "$out/beam.csv"
+  "$bin/beam-props" "$out/ship.vtu" --nodes "$nodes" --draft 0.2 "${mass_opt[@]}" --kinds boundary -o "$out/beam.csv"
 else
   "$bin/mps-gen" "$stl" --dp 0.025 --fill "${place[@]}" -q -o - |
-    "$bin/beam-props" - --nodes "$nodes" --draft 0.2 --kinds boundary -o "$out/beam.csv"
+    "$bin/beam-props" - --nodes "$nodes" --draft 0.2 "${mass_opt[@]}" --kinds boundary -o "$out/beam.csv"
 fi
 
 echo "== 3/4 mps-fem: the case" >&2

@@ -55,6 +55,10 @@ pub struct BoundaryParticle {
     pub offset: Vector3<f64>,
     /// Inward normal of the nearest face, body frame (undeformed).
     pub normal: Vector3<f64>,
+    /// Inward area vector of the surface the particle stands for, body
+    /// frame (undeformed): dp^(D-1) along the normal on boxes, the mesh's
+    /// share from mps-gen's `area` on particle sets (Eq. 24's dp^(D-1) n).
+    pub area: Vector3<f64>,
     /// Sum of the pressures over the fluid steps of this structural step.
     pub pressure_sum: f64,
 }
@@ -479,6 +483,7 @@ pub fn attach<const D: usize>(
                         host,
                         offset,
                         normal,
+                        area: normal * dp.powi(D as i32 - 1),
                         pressure_sum: 0.0,
                     });
                 }
@@ -554,13 +559,13 @@ fn load_set(
 }
 
 /// A uniform hash grid of points, cell size h: the points near a point.
-struct PointGrid {
+pub(crate) struct PointGrid {
     h: f64,
     cells: std::collections::HashMap<[i64; 3], Vec<usize>>,
 }
 
 impl PointGrid {
-    fn new(pts: &[[f64; 3]], h: f64) -> Self {
+    pub(crate) fn new(pts: &[[f64; 3]], h: f64) -> Self {
         let mut cells = std::collections::HashMap::<[i64; 3], Vec<usize>>::new();
         for (i, p) in pts.iter().enumerate() {
             cells.entry(Self::cell(p, h)).or_default().push(i);
@@ -574,7 +579,12 @@ impl PointGrid {
 
     /// The nearest of `pts` to x within `reach` cells, with its squared
     /// distance.
-    fn nearest(&self, pts: &[[f64; 3]], x: &[f64; 3], reach: i64) -> Option<(usize, f64)> {
+    pub(crate) fn nearest(
+        &self,
+        pts: &[[f64; 3]],
+        x: &[f64; 3],
+        reach: i64,
+    ) -> Option<(usize, f64)> {
         let c = Self::cell(x, self.h);
         let mut best: Option<(usize, f64)> = None;
         for dz in -reach..=reach {
@@ -701,6 +711,13 @@ fn add_set<const D: usize>(
         if wall {
             id_of_wall.insert(i, id);
         }
+        let normal = -(rot.transpose() * Vector3::from(set.normal[i]));
+        // The mesh's share where mps-gen measured it (3D sets), else dp^2
+        // along the normal (sets written before the `area` array).
+        let area = match (&set.area, D) {
+            (Some(a), 3) if wall => -(rot.transpose() * Vector3::from(a[i])),
+            _ => normal * dp.powi(D as i32 - 1),
+        };
         list.push((
             i,
             BoundaryParticle {
@@ -708,7 +725,8 @@ fn add_set<const D: usize>(
                 wall,
                 host,
                 offset,
-                normal: -(rot.transpose() * Vector3::from(set.normal[i])),
+                normal,
+                area,
                 pressure_sum: 0.0,
             },
         ));
@@ -1007,7 +1025,6 @@ impl InterfaceLoads {
 /// pressure sums. `None` for a body without boundary particles.
 pub fn measure_loads(
     body: &mut Body,
-    dim: usize,
     dp: f64,
     density: f64,
     gravity: Vector3<f64>,
@@ -1017,7 +1034,6 @@ pub fn measure_loads(
     let u = body.elastic.as_ref().map(|e| e.displacement());
     let n_nodes = body.elastic.as_ref().map_or(0, |e| e.model.n_nodes());
     let mut nodal = vec![(Vector3::zeros(), Vector3::zeros()); n_nodes];
-    let area = dp.powi(dim as i32 - 1);
     let samples = bd.samples.max(1) as f64;
     let (mut ft, mut mt) = (Vector3::zeros(), Vector3::zeros());
     let (mut psum, mut pn) = (0.0, 0usize);
@@ -1025,6 +1041,7 @@ pub fn measure_loads(
         let mut p = bp.pressure_sum / samples;
         let (x, rot, xn) = placement(body, bp, u.as_deref());
         let n_in = rot * bp.normal;
+        let a_in = rot * bp.area;
         if face_pressure && p > 0.0 {
             // The face lies half a spacing out along -n_in.
             p = (p - density * gravity.dot(&n_in) * 0.5 * dp).max(0.0);
@@ -1033,7 +1050,7 @@ pub fn measure_loads(
             psum += p;
             pn += 1;
         }
-        let f = n_in * (p * area);
+        let f = a_in * p;
         ft += f;
         mt += (x - body.rigid.position).cross(&f);
         match &bp.host {
@@ -1092,14 +1109,13 @@ pub fn apply_loads(body: &mut Body, loads: InterfaceLoads) -> (Vector3<f64>, Vec
 /// about dt_s / omega in the loads.
 pub fn fluid_loads(
     body: &mut Body,
-    dim: usize,
     dp: f64,
     density: f64,
     gravity: Vector3<f64>,
     face_pressure: bool,
     relaxation: f64,
 ) -> (Vector3<f64>, Vector3<f64>) {
-    let Some(new) = measure_loads(body, dim, dp, density, gravity, face_pressure) else {
+    let Some(new) = measure_loads(body, dp, density, gravity, face_pressure) else {
         return (Vector3::zeros(), Vector3::zeros());
     };
     let loads = match body.boundary.as_ref().and_then(|bd| bd.used.as_ref()) {

@@ -7,7 +7,10 @@
 //!   see [`kind`]), `normal` (Float64 x3: the outward unit normal of the
 //!   nearest body or wall surface, zero for fluid), `body` (UInt32: which
 //!   structure a particle belongs to) and, optionally, `section` (Int32:
-//!   the beam node group);
+//!   the beam node group) and `area` (Float64 x3: the outward area vector
+//!   of the body surface a wall particle stands for, m^2, its share of the
+//!   mesh's triangles; zero for the other kinds; mps-fem's Eq. 24 takes it
+//!   in place of dp^2 along the normal);
 //! - a `<FieldData>` (under `<UnstructuredGrid>`) with `dp` (Float64, one
 //!   value: the lattice spacing, m) and `particle_set_version` (Int32 = 1).
 //!
@@ -53,6 +56,9 @@ pub struct ParticleSet {
     pub body: Vec<u32>,
     /// Beam node group of each particle, if assigned.
     pub section: Option<Vec<i32>>,
+    /// The outward area vector (m^2) of the surface each wall particle
+    /// stands for, if measured.
+    pub area: Option<Vec<[f64; 3]>>,
 }
 
 impl ParticleSet {
@@ -111,6 +117,14 @@ impl ParticleSet {
                 return Err(format!("`section` has {} entries for {n} points", s.len()));
             }
         }
+        if let Some(a) = &self.area {
+            if a.len() != n {
+                return Err(format!("`area` has {} entries for {n} points", a.len()));
+            }
+            if let Some(i) = a.iter().position(|x| x.iter().any(|v| !v.is_finite())) {
+                return Err(format!("the area vector of point {i} is not finite"));
+            }
+        }
         if let Some(i) = self
             .pos
             .iter()
@@ -164,6 +178,9 @@ impl ParticleSet {
         array(&mut s, "body", 1, Data::U32(&self.body), ascii);
         if let Some(sec) = &self.section {
             array(&mut s, "section", 1, Data::I32(sec), ascii);
+        }
+        if let Some(a) = &self.area {
+            array(&mut s, "area", 3, Data::F64(a.as_flattened()), ascii);
         }
         s.push_str("      </PointData>\n      <Points>\n");
         array(
@@ -817,6 +834,10 @@ fn read_doc(root: &Element) -> Result<ParticleSet, String> {
     if let Some(s) = &section_a {
         check_len(s, "point array `section`", 1)?;
     }
+    let area_a = get(pd, "area", "point array `area`")?;
+    if let Some(a) = &area_a {
+        check_len(a, "point array `area`", 3)?;
+    }
     let int_of = |a: &Array, what: &str, lo: f64, hi: f64| -> Result<Vec<f64>, String> {
         if !a.integer {
             return Err(format!("{what}: type is not an integer type"));
@@ -858,6 +879,7 @@ fn read_doc(root: &Element) -> Result<ParticleSet, String> {
         normal: triples(&normal_a.values),
         body,
         section,
+        area: area_a.map(|a| triples(&a.values)),
     };
     set.validate()?;
     Ok(set)
@@ -875,6 +897,12 @@ mod tests {
         s.push([5.0, 6.0, 7.0], kind::FLUID, [0.0; 3], 0);
         if section {
             s.section = Some(vec![0, 1, -1, i32::MAX]);
+            s.area = Some(vec![
+                [0.0, 0.0, 6.25e-4],
+                [0.0; 3],
+                [0.0; 3],
+                [1.0 / 3.0, -0.0, 1e-300],
+            ]);
         }
         s
     }

@@ -28,6 +28,11 @@ pub enum Density {
     /// Solved so that the body floats at this draft (m above its keel) in
     /// water of this density.
     Draft { draft: f64, water_density: f64 },
+    /// Floats at this draft with each slice as heavy as the water it
+    /// displaces there: mass per length = rho_w V_m / l_m instead of
+    /// Eq. 26's rho_s A_m (a model ballasted to its buoyancy, so still
+    /// water does not bend it). The same total mass as `Draft`.
+    Balanced { draft: f64, water_density: f64 },
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -124,11 +129,14 @@ pub fn beam_sections(
         .unwrap_or(pick[0]);
     let x_ref = x(reference);
     let plane = |i: usize| ((x(i) - x_ref) / dp).round() as i64;
+    let slice_of = |i: usize| {
+        let xp = x_ref + plane(i) as f64 * dp;
+        (((xp - lo) / w).round().max(0.0) as usize).min(opts.nodes - 1)
+    };
     let mut members: Vec<Vec<usize>> = vec![Vec::new(); opts.nodes];
     let mut planes: Vec<std::collections::BTreeSet<i64>> = vec![Default::default(); opts.nodes];
     for &i in &pick {
-        let xp = x_ref + plane(i) as f64 * dp;
-        let k = (((xp - lo) / w).round().max(0.0) as usize).min(opts.nodes - 1);
+        let k = slice_of(i);
         members[k].push(i);
         planes[k].insert(plane(i));
     }
@@ -139,24 +147,28 @@ pub fn beam_sections(
         .fold(f64::INFINITY, f64::min)
         - 0.5 * dp;
     // Displacement: every particle of the body (the interior included)
-    // below the waterline.
+    // below the waterline, in all and per slice.
+    let hull: Vec<usize> = (0..set.len())
+        .filter(|&i| of_body(i) && set.kind[i] != kind::FLUID)
+        .collect();
+    let has_interior = hull.iter().any(|&i| set.kind[i] == kind::INTERIOR);
     let displacement = |draft: f64| -> Option<f64> {
-        let hull: Vec<usize> = (0..set.len())
-            .filter(|&i| of_body(i) && set.kind[i] != kind::FLUID)
-            .collect();
-        let has_interior = hull.iter().any(|&i| set.kind[i] == kind::INTERIOR);
         has_interior.then(|| volume_below(hull.iter().map(|&i| set.pos[i][2]), keel + draft, dp))
     };
-    let (density, disp) = match opts.density {
+    let (density, disp, balanced) = match opts.density {
         Density::Given(rho) => {
             if !(rho.is_finite() && rho > 0.0) {
                 return Err(format!(
                     "--density {rho}: must be a positive number of kg/m^3"
                 ));
             }
-            (rho, None)
+            (rho, None, None)
         }
         Density::Draft {
+            draft,
+            water_density,
+        }
+        | Density::Balanced {
             draft,
             water_density,
         } => {
@@ -183,7 +195,18 @@ pub fn beam_sections(
                 );
             };
             let rho = water_density * v / volume;
-            (rho, Some((draft, v, water_density * v)))
+            // Balanced: each slice's displaced volume (the slices' sum is v).
+            let balanced = matches!(opts.density, Density::Balanced { .. }).then(|| {
+                let mut per = vec![0.0; opts.nodes];
+                for &i in &hull {
+                    per[slice_of(i)] +=
+                        volume_below(std::iter::once(set.pos[i][2]), keel + draft, dp);
+                }
+                per.iter()
+                    .map(|vk| water_density * vk)
+                    .collect::<Vec<f64>>()
+            });
+            (rho, Some((draft, v, water_density * v)), balanced)
         }
     };
     let mut sections = Vec::with_capacity(opts.nodes);
@@ -210,7 +233,12 @@ pub fn beam_sections(
             .map(|&i| (set.pos[i][lat] - yc).powi(2) + own)
             .sum::<f64>()
             * cell;
-        let mut s = BeamSection::new(xk, area, density * area, iz, zc);
+        // Eq. 26, or the slice's displaced water over its length.
+        let mass_per_length = match &balanced {
+            Some(m) => m[k] / (planes[k].len() as f64 * dp),
+            None => density * area,
+        };
+        let mut s = BeamSection::new(xk, area, mass_per_length, iz, zc);
         s.second_moment_lateral = Some(iy);
         sections.push(s);
     }
@@ -251,6 +279,9 @@ pub fn table_csv(
             "# draft = {d} m, displacement = {v:.6e} m^3 ({m:.6} kg of water), mass / displacement = {:.6}\n",
             t.mass / m
         ));
+    }
+    if matches!(opts.density, Density::Balanced { .. }) {
+        s.push_str("# mass per length = balanced: each slice the water it displaces at the draft (not density x area)\n");
     }
     s.push_str("x,area,mass_per_length,second_moment,centroid_z,second_moment_lateral\n");
     for r in sections {
@@ -373,6 +404,90 @@ mod tests {
         )
         .unwrap_err();
         assert!(e.contains("--fill"), "{e}");
+    }
+
+    /// A wedge-ended box (a lattice box whose cells above a sloping line
+    /// at one end are cut away): balanced slices carry the water each one
+    /// displaces, so mass per length follows the submerged section, and
+    /// the total is the displacement as with a uniform density.
+    #[test]
+    fn balanced_slices_weigh_the_water_they_displace() {
+        let (l, b, h, dp, draft) = (1.0, 0.2, 0.2, 0.025, 0.1);
+        let mut set = lattice_box(l, b, h, dp);
+        // Keep only cells below z = h (x / l) + 0.02 at the x < l/2 end: a
+        // bow that rises from the keel.
+        let keep: Vec<usize> = (0..set.len())
+            .filter(|&i| {
+                set.pos[i][0] > 0.5 * l || set.pos[i][2] < 2.0 * h * set.pos[i][0] / l + 0.02
+            })
+            .collect();
+        let sub = |v: &Vec<[f64; 3]>| keep.iter().map(|&i| v[i]).collect::<Vec<_>>();
+        set.pos = sub(&set.pos);
+        set.normal = sub(&set.normal);
+        set.kind = keep.iter().map(|&i| set.kind[i]).collect();
+        set.body = keep.iter().map(|&i| set.body[i]).collect();
+        let d = |balanced| {
+            let density = if balanced {
+                Density::Balanced {
+                    draft,
+                    water_density: 1000.0,
+                }
+            } else {
+                Density::Draft {
+                    draft,
+                    water_density: 1000.0,
+                }
+            };
+            beam_sections(&set, &opts(11, density)).unwrap()
+        };
+        let (uniform, tu) = d(false);
+        let (bal, tb) = d(true);
+        let integral = |s: &[BeamSection]| {
+            // Each slice is w = 4 dp long, the end ones half that.
+            let w = l / 10.0;
+            s.iter()
+                .enumerate()
+                .map(|(k, r)| r.mass_per_length * if k == 0 || k == 10 { w / 2.0 } else { w })
+                .sum::<f64>()
+        };
+        let (_, _, water) = tb.displacement.unwrap();
+        assert!((tb.mass - tu.mass).abs() < 1e-9 * tu.mass);
+        assert!(
+            (integral(&bal) - water).abs() < 1e-9 * water,
+            "{} vs {water}",
+            integral(&bal)
+        );
+        assert!((integral(&uniform) - water).abs() < 1e-9 * water);
+        // The full-depth part: b x draft of water per metre.
+        for s in &bal[6..] {
+            assert!(
+                (s.mass_per_length - 1000.0 * b * draft).abs() < 1e-9,
+                "{}",
+                s.mass_per_length
+            );
+        }
+        // Where the section is shallower than the draft it displaces its
+        // own area; a uniform density would make it lighter than that
+        // at the deep sections and heavier at the shallow ones.
+        assert!(bal[1].mass_per_length < bal[4].mass_per_length);
+        assert!(
+            bal[0].mass_per_length / uniform[0].mass_per_length
+                > bal[8].mass_per_length / uniform[8].mass_per_length
+        );
+        let csv = table_csv(
+            &bal,
+            &tb,
+            dp,
+            "box",
+            &opts(
+                11,
+                Density::Balanced {
+                    draft,
+                    water_density: 1000.0,
+                },
+            ),
+        );
+        assert!(csv.contains("balanced"), "{csv}");
     }
 
     #[test]

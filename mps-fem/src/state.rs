@@ -379,7 +379,7 @@ impl<const D: usize> Simulation<D> {
     fn implicit_step(&mut self, dt: f64) -> Result<StepReport, StepError> {
         let fluid0 = self.fluid.take().expect("a coupled case has fluid");
         let bodies0 = self.bodies.clone();
-        let (dim, dp) = (D, fluid0.params.l0);
+        let dp = fluid0.params.l0;
         let rho = fluid0.params.density;
         let g = coupling_gravity(&fluid0.params.gravity);
         let face = self.coupling.face_pressure;
@@ -438,7 +438,7 @@ impl<const D: usize> Simulation<D> {
             let (mut rn, mut fnorm) = (0.0, 0.0);
             let mut measured = Vec::new();
             for (b, f) in bodies.iter_mut().zip(&trial) {
-                let new = coupling::measure_loads(b, dim, dp, rho, g, face)
+                let new = coupling::measure_loads(b, dp, rho, g, face)
                     .map_or_else(|| vec![0.0; f.len()], |l| l.flat());
                 for (x, y) in new.iter().zip(f) {
                     r.push(x - y);
@@ -511,13 +511,12 @@ impl<const D: usize> Simulation<D> {
         c.count = 0;
         c.elapsed = 0.0;
         c.structural_steps += 1;
-        let dim = D;
         let dp = fluid.params.l0;
         let rho = fluid.params.density;
         let g = coupling_gravity(&fluid.params.gravity);
         drive(&self.wave_maker, &mut self.bodies, t0, dts);
         for b in &mut self.bodies {
-            let external = coupling::fluid_loads(b, dim, dp, rho, g, c.face_pressure, c.relaxation);
+            let external = coupling::fluid_loads(b, dp, rho, g, c.face_pressure, c.relaxation);
             let weight = b.rigid.mass * g.norm();
             let flips = b.boundary.as_mut().map_or(0, |bd| bd.force_flips(weight));
             // Three flips in a row: warn once per episode.

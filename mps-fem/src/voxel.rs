@@ -39,6 +39,12 @@
 //!    minimum spacing of the set is at least 0.5 dp by construction. Dummy
 //!    and interior particles stay on the lattice. The report gives the
 //!    moves made and refused and the minimum spacing found.
+//! 4. **Wall areas**: each wall particle's share of the mesh's surface, as
+//!    an outward area vector (the set's `area` array; see `wall_areas`):
+//!    the force of Eq. 24 on a curved hull, where dp^2 a particle along its
+//!    normal carries too little: the KVLCC2-like hull at dp = 0.05, in
+//!    hydrostatic pressure carried to its face, gets 89.8 % of its
+//!    weight with dp^2 and 100.0 % with the areas (99.9 % at 0.025).
 
 use crate::case::{Case, CaseError};
 use crate::particle_set::{kind, ParticleSet};
@@ -117,6 +123,11 @@ pub struct Report {
     pub queries: usize,
     /// Signed volume of the mesh (m^3).
     pub mesh_volume: f64,
+    /// The mesh's surface area (m^2), shared among the wall particles.
+    pub mesh_area: f64,
+    /// Mesh area (m^2) that found no wall particle within 3 dp (see
+    /// [`generate`]'s wall areas); zero on a closed hull.
+    pub unassigned_area: f64,
 }
 
 /// Lattice points allowed in the bounding box.
@@ -348,13 +359,7 @@ pub fn generate(mesh: &Mesh, opts: &Options) -> Result<(ParticleSet, Report), St
     let expect = if opts.fill {
         mesh.signed_volume().abs() / dp.powi(3)
     } else {
-        let area: f64 = (0..mesh.triangles.len())
-            .map(|t| {
-                let a = mesh.area_vector(t);
-                0.5 * (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
-            })
-            .sum();
-        area * opts.layers as f64 / (dp * dp)
+        surface_area(mesh) * opts.layers as f64 / (dp * dp)
     };
     if expect > MAX_PARTICLES {
         return Err(format!(
@@ -488,7 +493,88 @@ pub fn generate(mesh: &Mesh, opts: &Options) -> Result<(ParticleSet, Report), St
         set.push(c.pos, c.kind, c.normal, opts.body);
         rep.counts[c.kind as usize] += 1;
     }
+    let (area, unassigned) = wall_areas(mesh, &set);
+    rep.unassigned_area = unassigned;
+    rep.mesh_area = surface_area(mesh);
+    set.area = Some(area);
     Ok((set, rep))
+}
+
+/// The mesh's surface area (m^2).
+fn surface_area(mesh: &Mesh) -> f64 {
+    (0..mesh.triangles.len())
+        .map(|t| {
+            let a = mesh.area_vector(t);
+            0.5 * (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
+        })
+        .sum()
+}
+
+/// Each wall particle's share of the mesh's surface as an outward area
+/// vector (m^2; zero for the other kinds), for the force of Eq. 24: every
+/// triangle is cut into m^2 equal sub-triangles (edges at most dp/2), and
+/// each sub-triangle's area vector goes to the wall particle nearest its
+/// centroid. The wall layer is the lattice points within dp inside the
+/// surface, one per dp^2 of a flat face whatever its slope, but fewer on a
+/// convex curve (the layer's mid-surface is smaller than the face, by about
+/// dp / 2R on a radius R): there dp^2 along the normal under-counts the
+/// surface, so a hull's bilges, bow and stern carry too little pressure;
+/// and a particle whose nearest face is the flat bottom may stand for a
+/// piece of the bilge as well, which the vector sum tilts correctly. The
+/// vectors sum to zero over a closed mesh (no net force from a uniform
+/// pressure), less what found no wall particle within 3 dp (its area is
+/// returned, m^2).
+fn wall_areas(mesh: &Mesh, set: &ParticleSet) -> (Vec<[f64; 3]>, f64) {
+    let dp = set.dp;
+    let walls: Vec<usize> = (0..set.len())
+        .filter(|&i| set.kind[i] == kind::WALL)
+        .collect();
+    let pts: Vec<[f64; 3]> = walls.iter().map(|&i| set.pos[i]).collect();
+    let grid = crate::coupling::PointGrid::new(&pts, dp);
+    let shares: Vec<Vec<(usize, [f64; 3])>> = (0..mesh.triangles.len())
+        .into_par_iter()
+        .map(|t| {
+            let [a, b, c] = mesh.corners(t);
+            let av = mesh.area_vector(t);
+            let longest = [dist(a, b), dist(b, c), dist(c, a)]
+                .into_iter()
+                .fold(0.0, f64::max);
+            let m = ((longest / (0.5 * dp)).ceil() as usize).clamp(1, 4096);
+            // area_vector is twice the area.
+            let piece = av.map(|x| 0.5 * x / (m * m) as f64);
+            let at = |u: f64, v: f64| -> [f64; 3] {
+                std::array::from_fn(|k| a[k] + u * (b[k] - a[k]) + v * (c[k] - a[k]))
+            };
+            let mut out = Vec::new();
+            let mut give = |x: [f64; 3]| {
+                let near = grid
+                    .nearest(&pts, &x, 1)
+                    .filter(|&(_, d2)| d2 <= dp * dp)
+                    .or_else(|| grid.nearest(&pts, &x, 3));
+                out.push((near.map_or(usize::MAX, |(w, _)| w), piece));
+            };
+            let mf = m as f64;
+            for i in 0..m {
+                for j in 0..m - i {
+                    let (u, v) = (i as f64, j as f64);
+                    give(at((u + 1.0 / 3.0) / mf, (v + 1.0 / 3.0) / mf));
+                    if i + j + 1 < m {
+                        give(at((u + 2.0 / 3.0) / mf, (v + 2.0 / 3.0) / mf));
+                    }
+                }
+            }
+            out
+        })
+        .collect();
+    let mut area = vec![[0.0; 3]; set.len()];
+    let mut lost = 0.0;
+    for (w, a) in shares.into_iter().flatten() {
+        match walls.get(w) {
+            Some(&i) => (0..3).for_each(|k| area[i][k] += a[k]),
+            None => lost += (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt(),
+        }
+    }
+    (area, lost)
 }
 
 /// Moves wall particles to their snap depth where spacing allows (see the
@@ -841,5 +927,63 @@ mod tests {
         assert_eq!(rep.inside, 30 * 10 * 10, "the union's lattice points");
         assert_eq!(set.len(), 30 * 10 * 10);
         assert!(rep.sign_disagreements > 0);
+    }
+
+    /// The wall areas of a sphere half in water: a closed surface, so the
+    /// area vectors sum to zero and their sizes to the mesh's area; the
+    /// hydrostatic pressure at each wall particle's face (half a dp out
+    /// along its normal, as `face_pressure`) times its area vector is
+    /// Archimedes' force. Tolerance 1 %: what the areas gave on the
+    /// KVLCC2-like hull (0.03 % at dp = 0.05, 4 cells across the draft);
+    /// measured +0.62 % on this sphere of 5 dp radius, where dp^2 along
+    /// the normal misses by -12.6 % (asserted beyond 5 %: the convex curve).
+    #[test]
+    fn wall_areas_tile_the_mesh_and_carry_archimedes_force() {
+        let (r, dp) = (0.25, 0.05);
+        let m = icosphere([0.0; 3], r, 4);
+        let (set, rep) = generate(&m, &Options::new(dp)).unwrap();
+        let area = set.area.as_ref().expect("mps-gen measures the areas");
+        assert_eq!(rep.unassigned_area, 0.0);
+        let mut sum = [0.0; 3];
+        let mut size = 0.0;
+        for (i, a) in area.iter().enumerate() {
+            if set.kind[i] != kind::WALL {
+                assert_eq!(*a, [0.0; 3], "only wall particles carry area");
+            }
+            (0..3).for_each(|k| sum[k] += a[k]);
+            size += (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+        }
+        assert!(sum.iter().all(|x| x.abs() < 1e-12), "{sum:?}");
+        // Each particle's pieces of a curved face add up to a little less
+        // than their areas.
+        println!("sizes {:.5} of the mesh's area", size / rep.mesh_area);
+        assert!(size <= rep.mesh_area && size > 0.99 * rep.mesh_area);
+        // Water to z = 0 (the equator): p = rho g (-z) at the face.
+        let rg = 1000.0 * 9.81;
+        let force = |with_areas: bool| -> f64 {
+            (0..set.len())
+                .filter(|&i| set.kind[i] == kind::WALL)
+                .map(|i| {
+                    let n = set.normal[i];
+                    let face_z = set.pos[i][2] + 0.5 * dp * n[2];
+                    let p = (rg * -face_z).max(0.0);
+                    let az = if with_areas {
+                        area[i][2]
+                    } else {
+                        dp * dp * n[2]
+                    };
+                    -p * az
+                })
+                .sum()
+        };
+        // The mesh's own volume below z = 0: half of it (symmetric).
+        let archimedes = rg * 0.5 * m.signed_volume();
+        let (a, d) = (
+            force(true) / archimedes - 1.0,
+            force(false) / archimedes - 1.0,
+        );
+        println!("areas {:+.2} %, dp^2 {:+.2} %", 100.0 * a, 100.0 * d);
+        assert!(a.abs() < 0.01, "with the areas {:+.2} %", 100.0 * a);
+        assert!(d.abs() > 0.05, "dp^2 along the normal {:+.2} %", 100.0 * d);
     }
 }

@@ -304,6 +304,20 @@ fn summary(
         None => eprintln!("mps-gen: body fitting off (--no-snap): particles on the lattice"),
     }
     eprintln!(
+        "mps-gen: wall areas: the mesh's {:.6} m^2 shared among the {} wall particles ({:.3} dp^2 each on average){}",
+        rep.mesh_area,
+        c[1],
+        rep.mesh_area / (c[1].max(1) as f64 * dp * dp),
+        if rep.unassigned_area > 0.0 {
+            format!(
+                "; {:.3e} m^2 found no wall particle within 3 dp (a sliver thinner than dp?)",
+                rep.unassigned_area
+            )
+        } else {
+            String::new()
+        }
+    );
+    eprintln!(
         "mps-gen: wrote {} ({bytes} bytes) in {t:.2} s",
         if out.as_os_str() == "-" {
             "<stdout>".into()
