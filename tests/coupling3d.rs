@@ -197,11 +197,12 @@ fn a_3d_beam_floor_deflects_as_the_clamped_beam_formula() {
 /// dummy, as the built-in box is), on the tank's lattice: the same
 /// particle counts by kind (fluid removed inside and around it alike),
 /// and the weight (23.5 N) carried within 10 % over the first 0.1 s
-/// (the built-in box: 1.6 %). The set's force is lower (measured 21.45 N
-/// against 23.17 N) because mps-gen gives a wall particle on a convex
+/// (the built-in box: 1.6 %). mps-gen gives a wall particle on a convex
 /// edge the normal of one of its faces (19 of the 100 bottom wall
-/// particles point sideways), while the built-in box gives edges the
-/// bottom's normal; hulls with rounded wetted edges are not affected.
+/// particles point sideways); with dp^2 along that normal the set carried
+/// 21.45 N against the built-in box's 23.17 N (-7.4 %); with the set's
+/// wall areas (each edge particle's share of both faces, as a vector)
+/// 22.85 N (-1.4 %): held within 3 % of the built-in box.
 #[test]
 fn a_particle_set_boundary_is_placed_as_the_built_in_box() {
     use mps_fem::{stl, voxel};
@@ -244,4 +245,5 @@ fn a_particle_set_boundary_is_placed_as_the_built_in_box() {
     println!("mean fz over 0.1 s: size box {a:.3} N, particle set {b:.3} N (weight {w:.2} N)");
     assert!((a / w - 1.0).abs() < 0.10, "{a}");
     assert!((b / w - 1.0).abs() < 0.10, "{b}");
+    assert!((b / a - 1.0).abs() < 0.03, "set {b} N vs built-in {a} N");
 }
