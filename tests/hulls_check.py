@@ -688,22 +688,38 @@ import numpy as np
 import hulls_check as hc
 a = sys.argv[1:]
 vtu = a[0]; n = int(a[a.index("--nodes") + 1]); out = a[a.index("-o") + 1]
-rho = float(a[a.index("--density") + 1]); assert a[a.index("--kinds") + 1] == "all"
+kinds = a[a.index("--kinds") + 1]; assert kinds in ("all", "boundary")
 pts, arrays, field = hc.read_vtu(vtu)
 dp = float(field["dp"][0])
-x0, x1 = pts[:, 0].min() - dp / 2, pts[:, 0].max() + dp / 2
+kind = arrays["kind"]
+# Lattice planes from a particle that body fitting did not move (as beam-props).
+ref = pts[kind != 1][0, 0] if (kind != 1).any() else pts[0, 0]
+plane = np.round((pts[:, 0] - ref) / dp)
+if "--draft" in a:
+    # the density that floats the set at the draft: water of the cells below it
+    keel = pts[:, 2].min() - dp / 2; level = keel + float(a[a.index("--draft") + 1])
+    below = np.clip((level - (pts[:, 2] - dp / 2)) / dp, 0, 1).sum() * dp ** 3
+    sel = kind != 3 if kinds == "boundary" else np.ones(len(kind), bool)
+    rho = 1000.0 * below / (sel.sum() * dp ** 3)
+else:
+    rho = float(a[a.index("--density") + 1])
+if kinds == "boundary":
+    pts, plane = pts[kind != 3], plane[kind != 3]
+xs = ref + plane * dp
+x0, x1 = xs.min() - dp / 2, xs.max() + dp / 2
 edges = np.linspace(x0, x1, n + 1)
 scale = float(os.environ.get("FAKE_AREA_SCALE", "1"))
 with open(out, "w") as fh:
     fh.write(f"# fake beam-props dp={{dp}} density={{rho}}\nx,area,mass_per_length,second_moment,centroid_z\n")
     for i in range(n):
-        s = (pts[:, 0] >= edges[i]) & (pts[:, 0] < edges[i + 1]) if i < n - 1 else (pts[:, 0] >= edges[i])
-        layers = np.unique(np.round(pts[s, 0] / dp, 6))
+        s = (xs >= edges[i]) & (xs < edges[i + 1]) if i < n - 1 else (xs >= edges[i])
+        layers = np.unique(plane[s])
         area = s.sum() * dp * dp / max(len(layers), 1) * scale
         zc = pts[s, 2].mean() if s.any() else 0.0
         inert = ((pts[s, 2] - zc) ** 2).sum() * dp * dp / max(len(layers), 1)
-        x = pts[s, 0].mean() if s.any() else 0.5 * (edges[i] + edges[i + 1])
+        x = xs[s].mean() if s.any() else 0.5 * (edges[i] + edges[i + 1])
         fh.write(f"{{x:.9g}},{{area:.9g}},{{rho * area:.9g}},{{inert:.9g}},{{zc:.9g}}\n")
+print(f"fake beam-props: density {{rho:.3f}} kg/m^3, total mass {{rho * len(pts) * dp ** 3:.4f}} kg", file=sys.stderr)
 '''
 
 
