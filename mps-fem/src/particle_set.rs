@@ -86,6 +86,24 @@ impl ParticleSet {
         self.body.push(body);
     }
 
+    /// The particles at `keep` (indices, in that order), every array with
+    /// them.
+    pub fn select(&self, keep: &[usize]) -> ParticleSet {
+        let pick = |v: &[[f64; 3]]| keep.iter().map(|&i| v[i]).collect();
+        ParticleSet {
+            dp: self.dp,
+            pos: pick(&self.pos),
+            kind: keep.iter().map(|&i| self.kind[i]).collect(),
+            normal: pick(&self.normal),
+            body: keep.iter().map(|&i| self.body[i]).collect(),
+            section: self
+                .section
+                .as_ref()
+                .map(|s| keep.iter().map(|&i| s[i]).collect()),
+            area: self.area.as_deref().map(pick),
+        }
+    }
+
     /// Particles of each kind: `[fluid, wall, dummy, interior]`.
     pub fn count_by_kind(&self) -> [usize; 4] {
         let mut c = [0usize; 4];

@@ -384,14 +384,10 @@ mod tests {
         assert!((t.mass - m).abs() < 1e-9 * m);
         assert!((t.density - 250.0).abs() < 1e-9, "{}", t.density);
         // Without the interior there is nothing to measure it from.
-        let mut shell = set.clone();
-        let keep: Vec<usize> = (0..shell.len())
-            .filter(|&i| shell.kind[i] != kind::INTERIOR)
+        let keep: Vec<usize> = (0..set.len())
+            .filter(|&i| set.kind[i] != kind::INTERIOR)
             .collect();
-        shell.pos = keep.iter().map(|&i| set.pos[i]).collect();
-        shell.kind = keep.iter().map(|&i| set.kind[i]).collect();
-        shell.normal = keep.iter().map(|&i| set.normal[i]).collect();
-        shell.body = keep.iter().map(|&i| set.body[i]).collect();
+        let shell = set.select(&keep);
         let e = beam_sections(
             &shell,
             &opts(
@@ -413,7 +409,7 @@ mod tests {
     #[test]
     fn balanced_slices_weigh_the_water_they_displace() {
         let (l, b, h, dp, draft) = (1.0, 0.2, 0.2, 0.025, 0.1);
-        let mut set = lattice_box(l, b, h, dp);
+        let set = lattice_box(l, b, h, dp);
         // Keep only cells below z = h (x / l) + 0.02 at the x < l/2 end: a
         // bow that rises from the keel.
         let keep: Vec<usize> = (0..set.len())
@@ -421,11 +417,7 @@ mod tests {
                 set.pos[i][0] > 0.5 * l || set.pos[i][2] < 2.0 * h * set.pos[i][0] / l + 0.02
             })
             .collect();
-        let sub = |v: &Vec<[f64; 3]>| keep.iter().map(|&i| v[i]).collect::<Vec<_>>();
-        set.pos = sub(&set.pos);
-        set.normal = sub(&set.normal);
-        set.kind = keep.iter().map(|&i| set.kind[i]).collect();
-        set.body = keep.iter().map(|&i| set.body[i]).collect();
+        let set = set.select(&keep);
         let d = |balanced| {
             let density = if balanced {
                 Density::Balanced {
