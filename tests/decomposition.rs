@@ -254,6 +254,16 @@ fn a_checkpoint_of_two_ranks_goes_on_on_three() {
     let s = summary(&many);
     assert_eq!(s["mpi"]["ranks"], 3);
     assert_eq!(s["steps"], 200);
+    // Three slabs of the 0.5 m tank, each wider than the halo: rank 0's
+    // only neighbour is rank 1, so its halo exchanges send one message
+    // each (an all-to-all would send two).
+    let t = &s["mpi"]["rank0_per_step"];
+    let (msgs, exch) = (
+        t["messages"].as_f64().unwrap(),
+        t["exchanges"].as_f64().unwrap(),
+    );
+    println!("rank 0 per step: {exch} exchanges, {msgs} messages");
+    assert!(exch > 0.0 && msgs < 1.1 * exch, "{t}");
     assert_eq!(frames(&many).len(), frames(&one).len());
     // The resumed run rebuilds its neighbour lists at the checkpoint's
     // positions (one process keeps those of the last search, at r*): the
@@ -289,4 +299,61 @@ fn two_ranks_deflect_the_hydrostatic_plate_as_one_process() {
     );
     // Issue 10: the structure's deflections within 0.1 %.
     assert!(worst <= 1e-3 * peak, "deflections apart by {worst:e} m");
+}
+
+/// cases/dam-break-2d.toml made rough as tests/checkpoint.rs's
+/// `rough_dam_break`: dp = 0.0073 (800 fluid particles) at a fixed dt of
+/// 5e-3 s, a Courant number near 1.4 at the bore, so that near t = 0.145 s
+/// a particle is pushed out through the floor; three retries allowed.
+fn rough(c: &mut Case) {
+    let s = &mut c.simulation;
+    s.dp = Some(0.0073);
+    (s.dt, s.courant, s.dt_max) = (Some(0.005), None, None);
+    s.end_time = 0.3;
+    s.output_interval = 0.05;
+    s.retries = 3;
+    c.mps.courant_max = 100.0;
+}
+
+/// The log lines of a run's retries.
+fn retries_logged(dir: &std::path::Path) -> Vec<String> {
+    std::fs::read_to_string(dir.join("log.txt"))
+        .unwrap()
+        .lines()
+        .filter(|l| l.contains("retrying with dt/"))
+        .map(str::to_owned)
+        .collect()
+}
+
+#[test]
+fn two_ranks_retry_a_troubled_window_together() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (one, two) = (tmp.path().join("one"), tmp.path().join("two"));
+    let case = repo().join("cases/dam-break-2d.toml");
+    assert_eq!(
+        run_case(&case, &one, rough),
+        mps_fem::run::Outcome::Finished
+    );
+    // Every rank rewinds its own particles and the ranks split the whole
+    // set anew; run_on_ranks asserts that every rank finishes.
+    run_on_ranks("dam-break-2d.toml", 2, &two, rough, false);
+    for dir in [&one, &two] {
+        let s = summary(dir);
+        assert_eq!(s["status"], "finished", "{s}");
+        assert!(s["retried_steps"].as_u64().unwrap() >= 1, "{s}");
+        // The rewound windows left one probe row a step, times strictly
+        // increasing to the end, and a frame every 0.05 s.
+        let (_, rows) = read_csv(&dir.join("probes.csv"));
+        assert_eq!(rows.len() as u64, s["steps"].as_u64().unwrap() + 1);
+        assert!(rows.windows(2).all(|w| w[1][0] > w[0][0]));
+        assert!((rows.last().unwrap()[0] - 0.3).abs() < 1e-9);
+        assert_eq!(frames(dir).len(), 7);
+    }
+    assert_eq!(summary(&two)["mpi"]["ranks"], 2);
+    // The same trouble at the same step sends both runs back to the same
+    // window start: two ranks step as one process does until then.
+    let (a, b) = (retries_logged(&one), retries_logged(&two));
+    println!("one process: {a:?}\ntwo ranks: {b:?}");
+    let window = |l: &str| l.split("going back to ").nth(1).map(str::to_owned);
+    assert_eq!(window(&a[0]), window(&b[0]));
 }

@@ -237,3 +237,35 @@ fn two_ranks_break_the_3d_dam_as_one_process() {
         assert!(dx < 1e-6 * dp);
     }
 }
+
+/// The rough dam break of tests/checkpoint.rs (a fixed dt of 5e-3 s at
+/// dp = 0.0073: particles pushed out through the floor from t = 0.145 s)
+/// with three retries, on two ranks: the ranks agree on the trouble,
+/// rewind their own particles together and finish, with one probe row a
+/// step.
+#[test]
+fn two_ranks_retry_a_troubled_window_together() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = write_case(tmp.path(), "cases/dam-break-2d.toml", "rough.toml", |c| {
+        let s = &mut c.simulation;
+        s.dp = Some(0.0073);
+        (s.dt, s.courant, s.dt_max) = (Some(0.005), None, None);
+        s.end_time = 0.3;
+        s.output_interval = 0.05;
+        s.retries = 3;
+        c.mps.courant_max = 100.0;
+    });
+    let run = tmp.path().join("run");
+    let (f, r) = (file.display().to_string(), run.display().to_string());
+    ok(mpirun(2, &["run", &f, "--out", &r]));
+    let s = summary(&run);
+    assert_eq!(s["status"], "finished", "{s}");
+    assert_eq!(s["mpi"]["ranks"], 2);
+    assert!(s["retried_steps"].as_u64().unwrap() >= 1, "{s}");
+    let log = std::fs::read_to_string(run.join("log.txt")).unwrap();
+    assert!(log.contains("retrying with dt/2"), "{log}");
+    let (_, rows) = read_csv(&run.join("probes.csv"));
+    assert_eq!(rows.len() as u64, s["steps"].as_u64().unwrap() + 1);
+    assert!(rows.windows(2).all(|w| w[1][0] > w[0][0]));
+    assert_eq!(frames(&run).len(), 7);
+}

@@ -18,6 +18,21 @@ pub trait Comm: Send + Sync {
     /// Sends `out[s]` to rank s (out has `size()` entries) and returns
     /// what each rank sent to this one, by source rank.
     fn exchange(&self, out: Vec<Vec<u8>>) -> Vec<Vec<u8>>;
+    /// Sends `out[k]` to rank `peers[k]` and returns what each peer sent
+    /// to this one, in `peers`' order: the halo exchange of Fig. 1, with
+    /// the neighbouring ranks only. The relation must be symmetric (each
+    /// rank in `peers` lists this one) and every rank of the world calls
+    /// it at the same point. By default an [`Comm::exchange`] with empty
+    /// messages to the other ranks; over MPI, point-to-point messages to
+    /// the peers alone.
+    fn exchange_with(&self, peers: &[usize], out: Vec<Vec<u8>>) -> Vec<Vec<u8>> {
+        let mut all = vec![Vec::new(); self.size()];
+        for (&p, m) in peers.iter().zip(out) {
+            all[p] = m;
+        }
+        let mut got = self.exchange(all);
+        peers.iter().map(|&p| std::mem::take(&mut got[p])).collect()
+    }
     /// Every rank's `mine`, by rank, on every rank.
     fn all_gather(&self, mine: Vec<u8>) -> Vec<Vec<u8>>;
     /// Every rank's `mine`, by rank, on rank 0 (`None` elsewhere).
@@ -189,6 +204,9 @@ mod mpi_comm {
         }
     }
 
+    /// The tag of the halo's point-to-point messages.
+    const HALO_TAG: i32 = 7;
+
     fn displs(counts: &[Count]) -> Vec<Count> {
         counts
             .iter()
@@ -245,6 +263,34 @@ mod mpi_comm {
                 self.world.all_to_all_varcount_into(&sp, &mut rp);
             }
             split(recv, &recv_counts)
+        }
+        fn exchange_with(&self, peers: &[usize], out: Vec<Vec<u8>>) -> Vec<Vec<u8>> {
+            // Non-blocking sends to every peer, then a blocking receive of
+            // any length from each (probe, then receive), then the sends
+            // complete: no order of the peers can deadlock.
+            let out: Vec<Vec<u8>> = out.iter().map(|m| framed(m)).collect();
+            mpi::request::multiple_scope(peers.len(), |scope, sends| {
+                for (&p, m) in peers.iter().zip(&out) {
+                    let r = self
+                        .world
+                        .process_at_rank(p as i32)
+                        .immediate_send_with_tag(scope, &m[..], HALO_TAG);
+                    sends.add(r);
+                }
+                let got: Vec<Vec<u8>> = peers
+                    .iter()
+                    .map(|&p| {
+                        let (m, _) = self
+                            .world
+                            .process_at_rank(p as i32)
+                            .receive_vec_with_tag::<u8>(HALO_TAG);
+                        m[1..].to_vec()
+                    })
+                    .collect();
+                let mut done = Vec::new();
+                sends.wait_all(&mut done);
+                got
+            })
         }
         fn all_gather(&self, mine: Vec<u8>) -> Vec<Vec<u8>> {
             let mine = framed(&mine);

@@ -74,8 +74,11 @@ pub struct Traffic {
     pub refresh_bytes: AtomicU64,
     /// The PPE's ghost unknowns (once per CG product).
     pub ppe_bytes: AtomicU64,
-    /// All-to-all exchanges.
+    /// Exchanges (the halo's with the neighbouring ranks, a migration
+    /// after a rebalance with all).
     pub exchanges: AtomicU64,
+    /// Messages sent to other ranks (empty ones included).
+    pub messages: AtomicU64,
     /// Global reductions (all-gathers).
     pub reductions: AtomicU64,
 }
@@ -345,8 +348,7 @@ impl<const D: usize> Slabs<D> {
             &self.traffic.redistribute_bytes,
             out.iter().map(Vec::len).sum(),
         );
-        Traffic::add(&self.traffic.exchanges, 1);
-        let got = self.comm.exchange(out);
+        let got = self.exchange_peers(out);
         let own = p.len();
         for (s, b) in got.iter().enumerate() {
             self.recv_ids[s] = if s == me { Vec::new() } else { unpack(b, p) };
@@ -393,8 +395,39 @@ impl<const D: usize> Slabs<D> {
             })
             .collect();
         Traffic::add(counter, out.iter().map(Vec::len).sum());
+        self.exchange_peers(out)
+    }
+
+    /// The ranks whose slabs lie within the halo of this one's: those its
+    /// ghosts come from and go to (a symmetric relation: the halo is the
+    /// same for all).
+    pub fn peers(&self) -> Vec<usize> {
+        let me = self.rank();
+        let (lo, hi) = (self.cuts[me], self.cuts[me + 1]);
+        (0..self.ranks())
+            .filter(|&s| {
+                s != me && self.cuts[s] - self.halo < hi && self.cuts[s + 1] + self.halo > lo
+            })
+            .collect()
+    }
+
+    /// Sends `out[s]` (by rank; empty for every rank but the peers) to the
+    /// peers alone and returns what arrived, by rank.
+    fn exchange_peers(&self, mut out: Vec<Vec<u8>>) -> Vec<Vec<u8>> {
+        let peers = self.peers();
+        debug_assert!(out
+            .iter()
+            .enumerate()
+            .all(|(s, m)| m.is_empty() || peers.contains(&s)));
+        let msgs = peers.iter().map(|&p| std::mem::take(&mut out[p])).collect();
         Traffic::add(&self.traffic.exchanges, 1);
-        self.comm.exchange(out)
+        Traffic::add(&self.traffic.messages, peers.len());
+        let got = self.comm.exchange_with(&peers, msgs);
+        let mut all = vec![Vec::new(); self.ranks()];
+        for (&p, m) in peers.iter().zip(got) {
+            all[p] = m;
+        }
+        all
     }
 
     /// Calls `put(i, values)` for each ghost i in what [`Slabs::send`] got.
@@ -472,17 +505,23 @@ impl<const D: usize> Partition<D> for Slabs<D> {
         keep_only(p, &keep);
         // Until this migration each rank owns what it owned at the last
         // one: its counts are those.
-        if imbalance(&self.last_counts) > self.threshold {
+        let rebalanced = imbalance(&self.last_counts) > self.threshold;
+        if rebalanced {
             self.rebalance(p);
         }
-        // Migrate the particles outside this slab.
+        // Migrate the particles outside this slab: to the neighbouring
+        // ranks, except after a rebalance (the cuts moved) or when a
+        // particle went further than a halo in a step (agreed by all).
         let me = self.rank();
+        let peers = self.peers();
         let mut out = vec![Vec::new(); self.ranks()];
+        let mut far = false;
         let stay: Vec<bool> = (0..p.len())
             .map(|i| {
                 let o = self.owner_of(p.pos[i][0]);
                 if o != me {
                     pack(p, i, &mut out[o]);
+                    far |= !peers.contains(&o);
                 }
                 o == me
             })
@@ -492,8 +531,17 @@ impl<const D: usize> Partition<D> for Slabs<D> {
             out.iter().map(Vec::len).sum(),
         );
         keep_only(p, &stay);
-        Traffic::add(&self.traffic.exchanges, 1);
-        for b in self.comm.exchange(out) {
+        let mut flag = [far as u8 as f64];
+        Traffic::add(&self.traffic.reductions, 1);
+        self.comm.max(&mut flag);
+        let got = if rebalanced || flag[0] > 0.0 {
+            Traffic::add(&self.traffic.exchanges, 1);
+            Traffic::add(&self.traffic.messages, self.ranks() - 1);
+            self.comm.exchange(out)
+        } else {
+            self.exchange_peers(out)
+        };
+        for b in got {
             unpack(&b, p);
         }
         self.build_ghosts(p);
@@ -566,26 +614,61 @@ impl<const D: usize> Partition<D> for Slabs<D> {
 /// Each rank's own particles, gathered on rank 0 in id order (for frames
 /// and checkpoints, which then look as if one process wrote them).
 pub fn gather<const D: usize>(slabs: &Slabs<D>, p: &Particles<D>) -> Option<Particles<D>> {
+    let all = slabs.comm().gather(pack_owned(slabs, p))?;
+    Some(whole_of(&all))
+}
+
+/// This rank's own particles, packed as a migration sends them (every
+/// field of [`Particles`]).
+pub fn pack_owned<const D: usize>(slabs: &Slabs<D>, p: &Particles<D>) -> Vec<u8> {
     let mut mine = Vec::new();
     for i in 0..p.len() {
         if slabs.owned(i) {
             pack(p, i, &mut mine);
         }
     }
-    let all = slabs.comm().gather(mine)?;
+    mine
+}
+
+/// The whole particle set, in id order, from every rank's
+/// [`pack_owned`].
+pub fn whole_of<const D: usize>(parts: &[Vec<u8>]) -> Particles<D> {
     let mut whole = Particles::<D>::default();
-    for b in &all {
+    for b in parts {
         unpack(&b[..], &mut whole);
     }
     let mut order: Vec<u32> = (0..whole.len() as u32).collect();
     order.sort_by_key(|&k| whole.id[k as usize]);
     whole.permute(&order);
-    Some(whole)
+    whole
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn peers_are_the_slabs_within_a_halo_and_the_relation_is_symmetric() {
+        // Five slabs along x: [-inf, 0), [0, 1), [1, 1.05), [1.05, 3),
+        // [3, inf), a halo of 0.5: the thin third slab's halo reaches past
+        // the second and fourth.
+        let cuts = vec![f64::NEG_INFINITY, 0.0, 1.0, 1.05, 3.0, f64::INFINITY];
+        let peers: Vec<Vec<usize>> = crate::comm::Threads::world(5)
+            .into_iter()
+            .map(|c| {
+                let mut s = Slabs::<2>::new(Box::new(c), 0.5);
+                s.cuts = cuts.clone();
+                s.peers()
+            })
+            .collect();
+        assert_eq!(
+            peers,
+            vec![vec![1], vec![0, 2, 3], vec![1, 3], vec![1, 2, 4], vec![3]]
+        );
+        for (r, ps) in peers.iter().enumerate() {
+            assert!(ps.iter().all(|&p| peers[p].contains(&r)), "{peers:?}");
+        }
+    }
 
     #[test]
     fn cuts_split_a_row_of_particles_into_equal_shares() {

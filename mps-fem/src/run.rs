@@ -212,6 +212,7 @@ fn summary_json<const D: usize>(
                     "refresh_bytes": per(&t.refresh_bytes),
                     "ppe_bytes": per(&t.ppe_bytes),
                     "exchanges": per(&t.exchanges),
+                    "messages": per(&t.messages),
                     "reductions": per(&t.reductions),
                 },
             })

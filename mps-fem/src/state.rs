@@ -4,6 +4,7 @@
 
 use crate::body::Body;
 use crate::case::{build_body, Case, CaseError};
+use crate::checkpoint;
 use crate::comm::Comm;
 use crate::coupling::{self, Coupling, InterfaceLoads};
 use crate::domain::{self, Partition, Slabs};
@@ -644,10 +645,6 @@ impl<const D: usize> Simulation<D> {
         if comm.size() == 1 {
             return Ok(());
         }
-        if self.retries > 0 {
-            // A retry rewinds one rank's state; the ranks would part.
-            self.retries = 0;
-        }
         self.whole_counts = self.counts();
         let Some(fluid) = &mut self.fluid else {
             return Err("a structure-only case has no fluid to decompose".into());
@@ -658,6 +655,57 @@ impl<const D: usize> Simulation<D> {
         slabs.split(&mut fluid.particles);
         fluid.invalidate();
         self.slabs = Some(slabs);
+        Ok(())
+    }
+
+    /// The state at a retry window's start ([`crate::trouble::Retry`]) as
+    /// bytes. In one process it is a checkpoint. Decomposed, it is this
+    /// rank's own particles, packed as a migration packs them, followed by a
+    /// checkpoint of the rest (clock, structures, coupling: the same on every
+    /// rank). No rank talks to another here, so the window costs no traffic.
+    pub fn snapshot(&mut self, h: &checkpoint::Header) -> Result<Vec<u8>, String> {
+        let Some(slabs) = &self.slabs else {
+            return checkpoint::encode(h, self).map_err(|e| e.to_string());
+        };
+        let fluid = self.fluid.as_ref().expect("a decomposed run has fluid");
+        let own = domain::pack_owned(slabs, &fluid.particles);
+        let mut out = (own.len() as u64).to_le_bytes().to_vec();
+        out.extend_from_slice(&own);
+        let fluid = self.fluid.take();
+        let rest = checkpoint::encode(h, self);
+        self.fluid = fluid;
+        out.extend_from_slice(&rest.map_err(|e| e.to_string())?);
+        Ok(out)
+    }
+
+    /// Back to a [`Simulation::snapshot`]. Decomposed, this is collective:
+    /// the ranks gather every rank's own particles into the whole set, and
+    /// each rank splits it anew (fresh cuts and ghosts), as `distribute`
+    /// does. The trouble that calls for a rewind is agreed by all ranks
+    /// ([`Partition::agree`]), so every rank calls this together.
+    pub fn rewind(&mut self, bytes: &[u8]) -> Result<(), String> {
+        if self.slabs.is_none() {
+            return checkpoint::restore(bytes, self)
+                .map(|_| ())
+                .map_err(|e| e.to_string());
+        }
+        let n = bytes
+            .get(..8)
+            .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")) as usize)
+            .filter(|&n| n <= bytes.len() - 8)
+            .ok_or("a retry snapshot too short for its particles")?;
+        let (own, rest) = bytes[8..].split_at(n);
+        let fluid = self.fluid.take();
+        let restored = checkpoint::restore(rest, self);
+        self.fluid = fluid;
+        restored.map_err(|e| e.to_string())?;
+        let (Some(slabs), Some(fluid)) = (&mut self.slabs, &mut self.fluid) else {
+            unreachable!("checked above: a decomposed run has slabs and fluid")
+        };
+        let parts = slabs.comm().all_gather(own.to_vec());
+        fluid.particles = domain::whole_of(&parts);
+        slabs.split(&mut fluid.particles);
+        fluid.invalidate();
         Ok(())
     }
 

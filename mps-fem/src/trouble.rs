@@ -11,8 +11,11 @@
 //! The window's start is kept as a checkpoint in memory (the dynamic state
 //! only, about 100 bytes a particle, every [`WINDOW`] steps), so a retry
 //! restores exactly what a resume would; the caller cuts its CSVs back.
+//! In a decomposed run each rank keeps its own particles and the ranks,
+//! which agree on the trouble, rewind together
+//! ([`Simulation::snapshot`], [`Simulation::rewind`]).
 
-use crate::checkpoint::{self, Header};
+use crate::checkpoint::Header;
 use crate::fluid::StepError;
 use crate::state::{Simulation, TimeControl};
 
@@ -78,7 +81,7 @@ impl Retry {
                 dimension: D as u64,
                 ..Header::default()
             };
-            self.snapshot = checkpoint::encode(&h, sim).map_err(|e| e.to_string())?;
+            self.snapshot = sim.snapshot(&h)?;
             self.left = WINDOW << self.level;
         }
         if self.level > 0 {
@@ -114,7 +117,7 @@ impl Retry {
             };
             return Verdict::Stop(format!("{what}{tried}"));
         }
-        if let Err(er) = checkpoint::restore(&self.snapshot, sim) {
+        if let Err(er) = sim.rewind(&self.snapshot) {
             return Verdict::Stop(format!(
                 "{what}; the interval's start could not be restored: {er}"
             ));
