@@ -463,14 +463,8 @@ fn a_full_disk_ends_the_run_clearly_and_keeps_the_last_checkpoint() {
 /// near t = 0.145 s a particle is pushed out through the floor.
 fn rough_dam_break(dir: &Path, retries: u32) -> PathBuf {
     write_case(dir, "cases/dam-break-2d.toml", "rough.toml", |c| {
-        let s = &mut c.simulation;
-        s.dp = Some(0.0073);
-        (s.dt, s.courant, s.dt_max) = (Some(0.005), None, None);
-        s.end_time = 0.3;
-        s.output_interval = 0.05;
-        s.checkpoint_every_steps = Some(10);
-        s.retries = retries;
-        c.mps.courant_max = 100.0;
+        make_rough(c, retries);
+        c.simulation.checkpoint_every_steps = Some(10);
     })
 }
 

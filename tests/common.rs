@@ -215,6 +215,21 @@ pub fn write_case(dir: &Path, src: &str, name: &str, edit: impl FnOnce(&mut Case
     p
 }
 
+/// cases/dam-break-2d.toml made rough: dp = 0.0073 (800 fluid particles)
+/// at a fixed dt of 5e-3 s, a Courant number near 1.4 at the bore (check
+/// refuses it; `mps.courant_max` lets it run), so that near t = 0.145 s a
+/// particle is pushed out through the floor; to 0.3 s, a frame every
+/// 0.05 s, `retries` allowed.
+pub fn make_rough(c: &mut Case, retries: u32) {
+    let s = &mut c.simulation;
+    s.dp = Some(0.0073);
+    (s.dt, s.courant, s.dt_max) = (Some(0.005), None, None);
+    s.end_time = 0.3;
+    s.output_interval = 0.05;
+    s.retries = retries;
+    c.mps.courant_max = 100.0;
+}
+
 /// A run folder's summary.json.
 pub fn summary(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()

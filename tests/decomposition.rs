@@ -301,18 +301,9 @@ fn two_ranks_deflect_the_hydrostatic_plate_as_one_process() {
     assert!(worst <= 1e-3 * peak, "deflections apart by {worst:e} m");
 }
 
-/// cases/dam-break-2d.toml made rough as tests/checkpoint.rs's
-/// `rough_dam_break`: dp = 0.0073 (800 fluid particles) at a fixed dt of
-/// 5e-3 s, a Courant number near 1.4 at the bore, so that near t = 0.145 s
-/// a particle is pushed out through the floor; three retries allowed.
+/// The rough dam break (`make_rough`) with three retries.
 fn rough(c: &mut Case) {
-    let s = &mut c.simulation;
-    s.dp = Some(0.0073);
-    (s.dt, s.courant, s.dt_max) = (Some(0.005), None, None);
-    s.end_time = 0.3;
-    s.output_interval = 0.05;
-    s.retries = 3;
-    c.mps.courant_max = 100.0;
+    make_rough(c, 3);
 }
 
 /// The log lines of a run's retries.

@@ -247,13 +247,7 @@ fn two_ranks_break_the_3d_dam_as_one_process() {
 fn two_ranks_retry_a_troubled_window_together() {
     let tmp = tempfile::tempdir().unwrap();
     let file = write_case(tmp.path(), "cases/dam-break-2d.toml", "rough.toml", |c| {
-        let s = &mut c.simulation;
-        s.dp = Some(0.0073);
-        (s.dt, s.courant, s.dt_max) = (Some(0.005), None, None);
-        s.end_time = 0.3;
-        s.output_interval = 0.05;
-        s.retries = 3;
-        c.mps.courant_max = 100.0;
+        make_rough(c, 3)
     });
     let run = tmp.path().join("run");
     let (f, r) = (file.display().to_string(), run.display().to_string());
