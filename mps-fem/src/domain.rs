@@ -531,10 +531,14 @@ impl<const D: usize> Partition<D> for Slabs<D> {
             out.iter().map(Vec::len).sum(),
         );
         keep_only(p, &stay);
-        let mut flag = [far as u8 as f64];
-        Traffic::add(&self.traffic.reductions, 1);
-        self.comm.max(&mut flag);
-        let got = if rebalanced || flag[0] > 0.0 {
+        // After a rebalance (agreed) it is all-to-all anyway: no reduction.
+        let all_to_all = rebalanced || {
+            let mut flag = [far as u8 as f64];
+            Traffic::add(&self.traffic.reductions, 1);
+            self.comm.max(&mut flag);
+            flag[0] > 0.0
+        };
+        let got = if all_to_all {
             Traffic::add(&self.traffic.exchanges, 1);
             Traffic::add(&self.traffic.messages, self.ranks() - 1);
             self.comm.exchange(out)

@@ -671,11 +671,17 @@ impl<const D: usize> Simulation<D> {
         let own = domain::pack_owned(slabs, &fluid.particles);
         let mut out = (own.len() as u64).to_le_bytes().to_vec();
         out.extend_from_slice(&own);
-        let fluid = self.fluid.take();
-        let rest = checkpoint::encode(h, self);
-        self.fluid = fluid;
+        let rest = self.without_fluid(|s| checkpoint::encode(h, s));
         out.extend_from_slice(&rest.map_err(|e| e.to_string())?);
         Ok(out)
+    }
+
+    /// Runs `f` with the fluid set aside (a checkpoint of everything else).
+    fn without_fluid<T>(&mut self, f: impl FnOnce(&mut Self) -> T) -> T {
+        let fluid = self.fluid.take();
+        let r = f(self);
+        self.fluid = fluid;
+        r
     }
 
     /// Back to a [`Simulation::snapshot`]. Decomposed, this is collective:
@@ -695,10 +701,8 @@ impl<const D: usize> Simulation<D> {
             .filter(|&n| n <= bytes.len() - 8)
             .ok_or("a retry snapshot too short for its particles")?;
         let (own, rest) = bytes[8..].split_at(n);
-        let fluid = self.fluid.take();
-        let restored = checkpoint::restore(rest, self);
-        self.fluid = fluid;
-        restored.map_err(|e| e.to_string())?;
+        self.without_fluid(|s| checkpoint::restore(rest, s))
+            .map_err(|e| e.to_string())?;
         let (Some(slabs), Some(fluid)) = (&mut self.slabs, &mut self.fluid) else {
             unreachable!("checked above: a decomposed run has slabs and fluid")
         };
