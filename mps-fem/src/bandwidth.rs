@@ -97,7 +97,9 @@ pub fn measure(particles: usize, triad_elements: usize, reps: usize) -> Bandwidt
             t.elapsed().as_secs_f64()
         })
         .fold(f64::INFINITY, f64::min);
-    let bytes = 12 * nnz + 4 * (m + 1) + 16 * m;
+    // Per entry a column and a value; per row its start, x and y.
+    let entry = 4 + std::mem::size_of::<crate::multigrid::Entry>();
+    let bytes = entry * nnz + 4 * (m + 1) + 16 * m;
     // Solves from zero (the step's warm start is already converged), and
     // the same stopped before the first iteration: the multigrid setup.
     let tol = sim.fluid().params.ppe_tolerance;

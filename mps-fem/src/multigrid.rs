@@ -25,12 +25,20 @@ const GALERKIN_CHUNK: usize = 512;
 /// Bits per axis in a Morton key.
 const KEY_BITS: u32 = 21;
 
+/// A stored matrix entry. Single precision halves the bytes of the PPE
+/// matrix and of its coarse levels, which bound the solve's memory traffic
+/// and the 3D scene's bytes per particle; every product, residual and dot
+/// product still adds in f64, and the Galerkin sums are taken in f64 before
+/// they are rounded. The relative rounding (6e-8) is far below the PPE's
+/// tolerance, and a_ij = a_ji still holds bit for bit (both are -w(|r_ij|)).
+pub type Entry = f32;
+
 /// A borrowed CSR matrix.
 #[derive(Clone, Copy, Debug)]
 pub struct CsrRef<'a> {
     pub row_start: &'a [u32],
     pub col: &'a [u32],
-    pub val: &'a [f64],
+    pub val: &'a [Entry],
 }
 
 impl CsrRef<'_> {
@@ -59,7 +67,7 @@ struct Level {
     /// This level's operator (empty on level 0: the caller's matrix is used).
     row_start: Vec<u32>,
     col: Vec<u32>,
-    val: Vec<f64>,
+    val: Vec<Entry>,
     /// Jacobi weights `omega / a_ii`.
     wdiag: Vec<f64>,
     /// Morton key of each unknown's cell.
@@ -138,11 +146,11 @@ pub fn row_product(a: CsrRef<'_>, k: usize, x: &[f64]) -> f64 {
     let (cq, cr) = col.split_at(vq.len());
     for (v, c) in vq.chunks_exact(4).zip(cq.chunks_exact(4)) {
         for l in 0..4 {
-            acc[l] += v[l] * x[c[l] as usize];
+            acc[l] += f64::from(v[l]) * x[c[l] as usize];
         }
     }
     for (v, c) in vr.iter().zip(cr) {
-        acc[0] += v * x[*c as usize];
+        acc[0] += f64::from(*v) * x[*c as usize];
     }
     (acc[0] + acc[1]) + (acc[2] + acc[3])
 }
@@ -190,7 +198,7 @@ fn group(lv: &mut Level, order: &[u32], shift: u32) -> Vec<u64> {
 }
 
 /// CSR pieces: row starts (or lengths), columns, values and diagonal.
-type CsrParts = (Vec<u32>, Vec<u32>, Vec<f64>, Vec<f64>);
+type CsrParts = (Vec<u32>, Vec<u32>, Vec<Entry>, Vec<f64>);
 
 /// Galerkin product `P^T A P` for piecewise-constant P: the coarse CSR and
 /// its diagonal.
@@ -212,7 +220,7 @@ fn galerkin(a: CsrRef<'_>, lv: &Level, nc: usize) -> CsrParts {
                         let i = i as usize;
                         for q in a.row_start[i] as usize..a.row_start[i + 1] as usize {
                             let cj = lv.agg[a.col[q] as usize] as usize;
-                            let v = a.val[q];
+                            let v = f64::from(a.val[q]);
                             if mark[cj] == u32::MAX {
                                 mark[cj] = (cols.len() - start) as u32;
                                 cols.push(cj as u32);
@@ -233,6 +241,7 @@ fn galerkin(a: CsrRef<'_>, lv: &Level, nc: usize) -> CsrParts {
                     lens.push((cols.len() - start) as u32);
                     diag.push(d);
                 }
+                let vals: Vec<Entry> = vals.iter().map(|&v| v as Entry).collect();
                 (lens, cols, vals, diag)
             },
         )
@@ -261,7 +270,7 @@ fn add_dense(a: CsrRef<'_>, out: &mut [f64]) {
     let n = a.rows();
     for i in 0..n {
         for q in a.row_start[i] as usize..a.row_start[i + 1] as usize {
-            out[i * n + a.col[q] as usize] += a.val[q];
+            out[i * n + a.col[q] as usize] += f64::from(a.val[q]);
         }
     }
 }
@@ -604,7 +613,8 @@ impl Multigrid {
                     + l.agg.capacity()
                     + l.mem_start.capacity()
                     + l.mem.capacity())
-                    + 8 * (l.val.capacity() + l.wdiag.capacity() + l.key.capacity())
+                    + std::mem::size_of::<Entry>() * l.val.capacity()
+                    + 8 * (l.wdiag.capacity() + l.key.capacity())
             })
             .sum();
         let wk: usize = self

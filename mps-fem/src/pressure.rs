@@ -12,7 +12,7 @@
 //! the fluid touches a free surface.
 
 use crate::kernel::weight;
-use crate::multigrid::{self, CsrRef, Multigrid};
+use crate::multigrid::{self, CsrRef, Entry, Multigrid};
 use crate::neighbours::NeighbourList;
 use crate::reduce;
 use crate::vector::Vector;
@@ -80,8 +80,8 @@ pub const COARSE_REBUILD: usize = 10;
 fn own_block<'a>(
     row_start: &'a [u32],
     col: &'a [u32],
-    val: &'a [f64],
-    block: &'a (Vec<u32>, Vec<u32>, Vec<f64>),
+    val: &'a [Entry],
+    block: &'a (Vec<u32>, Vec<u32>, Vec<Entry>),
 ) -> CsrRef<'a> {
     if block.0.is_empty() {
         CsrRef {
@@ -168,7 +168,9 @@ pub struct Ppe {
     pub unknown: Vec<u32>,
     pub row_start: Vec<u32>,
     pub col: Vec<u32>,
-    pub val: Vec<f64>,
+    /// Off-diagonal and diagonal entries, stored in single precision
+    /// ([`Entry`]); `diag` keeps the diagonal in f64 for the preconditioners.
+    pub val: Vec<Entry>,
     pub diag: Vec<f64>,
     pub rhs: Vec<f64>,
     /// Solution (and warm start).
@@ -190,7 +192,7 @@ pub struct Ppe {
     key: Vec<u64>,
     /// The rows' block without the ghost columns (multigrid with ghosts:
     /// each rank's preconditioner is its own block, block Jacobi).
-    block: (Vec<u32>, Vec<u32>, Vec<f64>),
+    block: (Vec<u32>, Vec<u32>, Vec<Entry>),
     /// Spatial dimension of the last assembly.
     dim: usize,
     /// The ranks' coarse level (off in one process).
@@ -307,7 +309,7 @@ impl Ppe {
         // Fill rows in parallel: split the CSR arrays at row boundaries.
         let row_start = &self.row_start;
         let mut col_rows: Vec<&mut [u32]> = Vec::with_capacity(m);
-        let mut val_rows: Vec<&mut [f64]> = Vec::with_capacity(m);
+        let mut val_rows: Vec<&mut [Entry]> = Vec::with_capacity(m);
         {
             let mut c = self.col.as_mut_slice();
             let mut v = self.val.as_mut_slice();
@@ -322,7 +324,7 @@ impl Ppe {
             }
         }
         let void_n0 = self.void_n0;
-        let fill = |k: usize, cols: &mut [u32], vals: &mut [f64], diag: &mut f64| -> f64 {
+        let fill = |k: usize, cols: &mut [u32], vals: &mut [Entry], diag: &mut f64| -> f64 {
             let i = particle[k] as usize;
             let pi = pos[i];
             let mut d = 0.0;
@@ -344,7 +346,7 @@ impl Ppe {
                 let u = unknown[j];
                 if u != NOT_UNKNOWN {
                     cols[slot] = u;
-                    vals[slot] = -w;
+                    vals[slot] = -w as Entry;
                     slot += 1;
                 }
             }
@@ -357,7 +359,7 @@ impl Ppe {
                 d += (void_n0 - d_all).max(0.0);
             }
             cols[0] = k as u32;
-            vals[0] = d;
+            vals[0] = d as Entry;
             *diag = d;
             rmin
         };
@@ -411,7 +413,7 @@ impl Ppe {
 
     /// The rows' entries in their own columns (the ghosts' dropped, their
     /// slots kept as explicit zeros on the diagonal so row lengths stay).
-    fn owned_block(&self) -> (Vec<u32>, Vec<u32>, Vec<f64>) {
+    fn owned_block(&self) -> (Vec<u32>, Vec<u32>, Vec<Entry>) {
         let m = self.rows as u32;
         let col: Vec<u32> = self
             .row_start
@@ -423,7 +425,7 @@ impl Ppe {
                     .map(move |&c| if c < m { c } else { k as u32 })
             })
             .collect();
-        let val: Vec<f64> = self
+        let val: Vec<Entry> = self
             .col
             .par_iter()
             .zip(&self.val)
@@ -467,8 +469,8 @@ impl Ppe {
             for e in self.row_start[k] as usize..self.row_start[k + 1] as usize {
                 let j = at[self.col[e] as usize];
                 match row.iter_mut().find(|(cj, _)| *cj == j) {
-                    Some((_, v)) => *v += self.val[e],
-                    None => row.push((j, self.val[e])),
+                    Some((_, v)) => *v += f64::from(self.val[e]),
+                    None => row.push((j, f64::from(self.val[e]))),
                 }
             }
         }
@@ -569,7 +571,7 @@ impl Ppe {
 
     /// `q = A p` and returns `p . q` (fused; per-chunk partial sums added
     /// in order, so the result does not depend on the thread count).
-    fn matvec_dot(row_start: &[u32], col: &[u32], val: &[f64], p: &[f64], q: &mut [f64]) -> f64 {
+    fn matvec_dot(row_start: &[u32], col: &[u32], val: &[Entry], p: &[f64], q: &mut [f64]) -> f64 {
         let a = CsrRef {
             row_start,
             col,
@@ -824,11 +826,11 @@ impl Ppe {
         4 * (self.particle.capacity()
             + self.unknown.capacity()
             + self.row_start.capacity()
-            + self.col.capacity())
-            + 8 * (self.val.capacity()
-                + self.diag.capacity()
-                + self.rhs.capacity()
-                + self.x.capacity())
+            + self.col.capacity()
+            + self.block.0.capacity()
+            + self.block.1.capacity())
+            + std::mem::size_of::<Entry>() * (self.val.capacity() + self.block.2.capacity())
+            + 8 * (self.diag.capacity() + self.rhs.capacity() + self.x.capacity())
             + 8 * (self.r.capacity() + self.z.capacity() + self.p.capacity() + self.q.capacity())
             + 8 * self.key.capacity()
             + self.mg.bytes()
@@ -1095,15 +1097,21 @@ mod tests {
             let rep = ppe.solve(1e-12, 1000);
             assert!(rep.converged, "{rep:?}");
             let w1 = weight(1.0, 1.5);
-            // Exact: p_i = i (N - i) / (2 w1) with N = n - 1.
+            // The stored entries are w1 rounded to an Entry (2 w1 and -w1
+            // round alike), so the stored system's exact solution is
+            // p_i = i (N - i) / (2 w1') with N = n - 1: the CG must reach it
+            // to 1e-8, and it lies within the rounding (6e-8) of the f64 one.
+            let w1s = f64::from(w1 as Entry);
             for k in 0..ppe.particle.len() {
                 let i = ppe.particle[k] as f64;
-                let exact = i * ((n - 1) as f64 - i) / (2.0 * w1);
+                let exact = i * ((n - 1) as f64 - i) / (2.0 * w1s);
                 assert!(
                     (ppe.x[k] - exact).abs() < 1e-8 * exact,
                     "{} vs {exact}",
                     ppe.x[k]
                 );
+                let exact64 = i * ((n - 1) as f64 - i) / (2.0 * w1);
+                assert!((ppe.x[k] - exact64).abs() < 1e-7 * exact64);
             }
         }
     }

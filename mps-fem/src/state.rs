@@ -778,15 +778,17 @@ impl<const D: usize> Simulation<D> {
 
 /// Estimated peak bytes a particle costs in dimension `dim` with the
 /// largest interaction radius `r` (in particle spacings): its neighbour
-/// list (4 B) and PPE row entries (12 B) at the lattice neighbour count,
-/// its arrays and scratch.
+/// list (4 B) and PPE row entries (a u32 column and an
+/// [`crate::multigrid::Entry`]) at the lattice neighbour count, its arrays
+/// and scratch.
 pub fn bytes_per_particle(dim: usize, r: f64) -> f64 {
     let ball = if dim == 2 {
         std::f64::consts::PI * r * r
     } else {
         4.0 / 3.0 * std::f64::consts::PI * r * r * r
     };
-    ball * 16.0 + (2 * 8 * dim + 18) as f64 * 2.0 + 80.0
+    let entry = 4 + std::mem::size_of::<crate::multigrid::Entry>();
+    ball * (4 + entry) as f64 + (2 * 8 * dim + 18) as f64 * 2.0 + 80.0
 }
 
 /// The memory this machine has free for a run (bytes): `MemAvailable` of
