@@ -110,6 +110,30 @@ fn two_and_three_ranks_step_the_dam_break_as_one_process() {
     }
 }
 
+/// The PPE matrix stored as its upper triangle (`mps.ppe_upper_triangle`)
+/// on two ranks, whose rows hold ghost columns without their transposes,
+/// steps as one process storing the whole matrix; same tolerances as above.
+#[test]
+fn two_ranks_with_the_upper_triangle_step_as_one_process() {
+    let full = fluid_of("dam-break-2d.toml");
+    let mut upper = full.clone();
+    upper.ppe.upper = true;
+    upper.params.ppe_upper_triangle = true;
+    let (steps, dt) = (100, 5e-4);
+    let one = one_process(&full, steps, dt);
+    let (many, _) = run(&upper, 2, steps, dt);
+    let (dx, dpr) = differences(&one, &many);
+    let pmax = one.pressure.iter().fold(0.0f64, |a, &b| a.max(b));
+    let dp = full.params.l0;
+    println!(
+        "upper triangle, 2 ranks: max |dx| = {:.2e} dp, max |dp| = {:.2e} of the peak",
+        dx / dp,
+        dpr / pmax
+    );
+    assert!(dx < 1e-6 * dp, "positions differ by {dx:e} m");
+    assert!(dpr < 1e-4 * pmax, "pressures differ by {dpr:e} Pa");
+}
+
 /// Runs `case` (edited) on `ranks` thread ranks as `mps-fem run` does
 /// under mpirun: rank 0 writes `dir`, the others a scratch folder. With
 /// `resume`, goes on from the newest checkpoint in `dir` instead (as

@@ -70,10 +70,12 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// Measures the triad (`triad_elements` per array) and the PPE of the 2D
-/// scene of about `particles` particles.
-pub fn measure(particles: usize, triad_elements: usize, reps: usize) -> Bandwidth {
+/// scene of about `particles` particles (its upper triangle stored if
+/// `upper`).
+pub fn measure(particles: usize, triad_elements: usize, reps: usize, upper: bool) -> Bandwidth {
     let triad_gb_s = triad(triad_elements, reps);
-    let case = scene_case(2, particles);
+    let mut case = scene_case(2, particles);
+    case.mps.ppe_upper_triangle = upper;
     let mut sim =
         Simulation::<2>::from_case(&case, Path::new("<bench>")).expect("bench scene builds");
     for _ in 0..3 {
@@ -97,9 +99,11 @@ pub fn measure(particles: usize, triad_elements: usize, reps: usize) -> Bandwidt
             t.elapsed().as_secs_f64()
         })
         .fold(f64::INFINITY, f64::min);
-    // Per entry a column and a value; per row its start, x and y.
-    let entry = 4 + std::mem::size_of::<crate::multigrid::Entry>();
-    let bytes = entry * nnz + 4 * (m + 1) + 16 * m;
+    // Per stored entry a column and a value; per row its start, x and y
+    // (read and written too with the upper triangle, whose transposes add
+    // into it).
+    let y = if ppe.upper { 16 } else { 8 };
+    let bytes = crate::multigrid::ENTRY_BYTES * nnz + 4 * (m + 1) + (8 + y) * m;
     // Solves from zero (the step's warm start is already converged), and
     // the same stopped before the first iteration: the multigrid setup.
     let tol = sim.fluid().params.ppe_tolerance;

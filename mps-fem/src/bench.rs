@@ -70,8 +70,11 @@ pub struct BenchRow {
 }
 
 /// One scene in this process (its peak memory is this process's).
-pub fn bench_one<const D: usize>(target: usize, steps: usize) -> BenchRow {
-    let case = scene_case(D, target);
+/// `upper`: the PPE matrix stored as its upper triangle
+/// (`mps.ppe_upper_triangle`).
+pub fn bench_one<const D: usize>(target: usize, steps: usize, upper: bool) -> BenchRow {
+    let mut case = scene_case(D, target);
+    case.mps.ppe_upper_triangle = upper;
     crate::memory::reset_peak();
     let mut sim =
         Simulation::<D>::from_case(&case, Path::new("<bench>")).expect("bench scene builds");
@@ -119,7 +122,13 @@ pub fn bench_one<const D: usize>(target: usize, steps: usize) -> BenchRow {
 
 /// Runs one scene in a child process (`mps-fem bench --scene D,N`), so each
 /// scene's peak memory is its own; None if the child cannot be run.
-fn scene_in_child(dim: usize, n: usize, steps: usize, threads: usize) -> Option<BenchRow> {
+fn scene_in_child(
+    dim: usize,
+    n: usize,
+    steps: usize,
+    threads: usize,
+    upper: bool,
+) -> Option<BenchRow> {
     let exe = std::env::current_exe().ok()?;
     if exe.file_stem()?.to_str()? != "mps-fem" {
         return None;
@@ -133,6 +142,7 @@ fn scene_in_child(dim: usize, n: usize, steps: usize, threads: usize) -> Option<
             &steps.to_string(),
         ])
         .args(["--threads", &threads.to_string()])
+        .args(upper.then_some("--ppe-upper-triangle"))
         .output()
         .ok()?;
     if !out.status.success() {
@@ -142,7 +152,13 @@ fn scene_in_child(dim: usize, n: usize, steps: usize, threads: usize) -> Option<
 }
 
 /// Runs the benchmark and prints a table (and JSON lines with `--json`).
-pub fn run(large: bool, steps: usize, dims: &[usize], threads: usize) -> Vec<BenchRow> {
+pub fn run(
+    large: bool,
+    steps: usize,
+    dims: &[usize],
+    threads: usize,
+    upper: bool,
+) -> Vec<BenchRow> {
     let mut sizes = vec![10_000usize, 100_000];
     if large {
         sizes.push(1_000_000);
@@ -167,11 +183,11 @@ pub fn run(large: bool, steps: usize, dims: &[usize], threads: usize) -> Vec<Ben
     let mut rows = Vec::new();
     for &d in dims {
         for &n in &sizes {
-            let r = scene_in_child(d, n, steps, threads).unwrap_or_else(|| {
+            let r = scene_in_child(d, n, steps, threads, upper).unwrap_or_else(|| {
                 if d == 2 {
-                    bench_one::<2>(n, steps)
+                    bench_one::<2>(n, steps, upper)
                 } else {
-                    bench_one::<3>(n, steps)
+                    bench_one::<3>(n, steps, upper)
                 }
             });
             println!(

@@ -232,6 +232,11 @@ pub struct MpsSection {
     /// 10x fewer seconds per step at 1e5 particles in 2D) or "jacobi".
     #[serde(default = "default_ppe_solver")]
     pub ppe_solver: PpeSolver,
+    /// Store the PPE matrix as its upper triangle: 20 % less memory in 3D
+    /// (the matrix is its largest item), 10-25 % slower steps (the product
+    /// scatters every entry's transpose). Default false.
+    #[serde(default)]
+    pub ppe_upper_triangle: bool,
     /// The largest Courant number a fixed dt may reach, from the free-fall
     /// speed estimate `sqrt(2 g H)`.
     #[serde(default = "default_courant_max")]
@@ -294,6 +299,7 @@ impl Default for MpsSection {
             clamp_negative_pressure: true,
             gradient: default_gradient(),
             ppe_solver: default_ppe_solver(),
+            ppe_upper_triangle: false,
             void_dirichlet: true,
             courant_max: default_courant_max(),
         }
@@ -509,7 +515,11 @@ impl Case {
         };
         let n = self.particle_estimate();
         let r = self.mps.re_density.max(self.re_laplacian());
-        let need = n * crate::state::bytes_per_particle(self.simulation.dimension, r);
+        let need = n * crate::state::bytes_per_particle(
+            self.simulation.dimension,
+            r,
+            self.mps.ppe_upper_triangle,
+        );
         if need > avail {
             let gib = |b: f64| b / 1073741824.0;
             return Err(CaseError {

@@ -45,6 +45,8 @@ pub struct FluidParams<const D: usize> {
     pub gradient: GradientModel,
     /// The preconditioner of the PPE's conjugate gradient.
     pub ppe_solver: PpeSolver,
+    /// Store the PPE matrix as its upper triangle ([`Ppe::upper`]).
+    pub ppe_upper_triangle: bool,
     /// Missing Laplacian neighbours count as void at p = 0 (see [`Ppe::void_n0`]).
     pub void_dirichlet: bool,
 }
@@ -204,6 +206,7 @@ impl<const D: usize> Fluid<D> {
         let grid = Grid::new(lo, hi, re.max(re_lap));
         let mut ppe = Ppe::default();
         ppe.solver = params.ppe_solver;
+        ppe.upper = params.ppe_upper_triangle;
         // Finest multigrid aggregates of 2 x 2 (x 2) particles.
         ppe.aggregate_size = 2.0 * params.l0;
         if params.void_dirichlet {
@@ -737,6 +740,7 @@ mod damping_tests {
             clamp_negative_pressure: true,
             gradient: GradientModel::MinimumSymmetric,
             ppe_solver: PpeSolver::Jacobi,
+            ppe_upper_triangle: false,
             void_dirichlet: true,
         };
         let mut f = Fluid::new(

@@ -119,6 +119,10 @@ enum Command {
         /// Internal: run one scene DIM,PARTICLES and print its figures as JSON.
         #[arg(long, value_delimiter = ',', num_args = 1, hide = true)]
         scene: Option<Vec<usize>>,
+        /// Store the PPE matrix as its upper triangle in every scene (as
+        /// `mps.ppe_upper_triangle = true`): less memory, slower steps.
+        #[arg(long)]
+        ppe_upper_triangle: bool,
     },
 }
 
@@ -778,6 +782,7 @@ fn main() -> ExitCode {
             structures,
             memory,
             scene,
+            ppe_upper_triangle,
         } => on_workers(threads, |threads| {
             bench(
                 large,
@@ -787,12 +792,14 @@ fn main() -> ExitCode {
                 memory,
                 scene.as_deref(),
                 threads,
+                ppe_upper_triangle,
             )
         }),
     }
 }
 
 /// `mps-fem bench`: one scene (`--scene`, the child a scene runs in) or all.
+#[allow(clippy::too_many_arguments)]
 fn bench(
     large: bool,
     steps: usize,
@@ -801,13 +808,14 @@ fn bench(
     memory: bool,
     scene: Option<&[usize]>,
     threads: usize,
+    upper: bool,
 ) -> ExitCode {
     match scene {
         Some([d, n]) => {
             let row = if *d == 2 {
-                mps_fem::bench::bench_one::<2>(*n, steps)
+                mps_fem::bench::bench_one::<2>(*n, steps, upper)
             } else {
-                mps_fem::bench::bench_one::<3>(*n, steps)
+                mps_fem::bench::bench_one::<3>(*n, steps, upper)
             };
             println!("{}", serde_json::to_string(&row).expect("a row serialises"));
         }
@@ -817,14 +825,14 @@ fn bench(
         }
         None => {
             if !structures && !memory {
-                mps_fem::bench::run(large, steps, dims, threads);
+                mps_fem::bench::run(large, steps, dims, threads, upper);
             }
             if !memory {
                 mps_fem::bench::bench_structures(steps.max(20));
             }
             if memory || !structures {
                 // 3 arrays of 32 MB: far beyond the caches.
-                let b = mps_fem::bandwidth::measure(100_000, 1 << 22, steps.max(5));
+                let b = mps_fem::bandwidth::measure(100_000, 1 << 22, steps.max(5), upper);
                 mps_fem::bandwidth::print(&b);
             }
         }

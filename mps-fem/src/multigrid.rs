@@ -33,12 +33,22 @@ const KEY_BITS: u32 = 21;
 /// tolerance, and a_ij = a_ji still holds bit for bit (both are -w(|r_ij|)).
 pub type Entry = f32;
 
+/// Bytes of one stored entry: its column (u32) and its value.
+pub const ENTRY_BYTES: usize = 4 + std::mem::size_of::<Entry>();
+
 /// A borrowed CSR matrix.
 #[derive(Clone, Copy, Debug)]
 pub struct CsrRef<'a> {
     pub row_start: &'a [u32],
     pub col: &'a [u32],
     pub val: &'a [Entry],
+    /// `Some(reach)`: a symmetric matrix stored as its upper triangle, row
+    /// k holding its diagonal first, then columns j > k (or zero entries
+    /// in column k), each a_kj standing for a_jk too, and
+    /// columns past the last row (ghosts) standing for themselves only;
+    /// `reach` is the largest stored `j - k` between rows. `None`: every
+    /// entry stored.
+    pub upper: Option<usize>,
 }
 
 impl CsrRef<'_> {
@@ -157,6 +167,13 @@ pub fn row_product(a: CsrRef<'_>, k: usize, x: &[f64]) -> f64 {
 
 /// `t = b - A x`.
 fn residual(a: CsrRef<'_>, x: &[f64], b: &[f64], t: &mut [f64]) {
+    if a.upper.is_some() {
+        matvec(a, x, t);
+        t.par_chunks_mut(CHUNK)
+            .zip(b.par_chunks(CHUNK))
+            .for_each(|(tc, bc)| tc.iter_mut().zip(bc).for_each(|(t, b)| *t = b - *t));
+        return;
+    }
     t.par_chunks_mut(CHUNK).enumerate().for_each(|(c, tc)| {
         for (o, tk) in tc.iter_mut().enumerate() {
             let k = c * CHUNK + o;
@@ -165,13 +182,71 @@ fn residual(a: CsrRef<'_>, x: &[f64], b: &[f64], t: &mut [f64]) {
     });
 }
 
-/// `v = A x`.
-fn matvec(a: CsrRef<'_>, x: &[f64], v: &mut [f64]) {
+/// `v = A x` (its rows: `x` may be longer, ghosts after the rows).
+pub fn matvec(a: CsrRef<'_>, x: &[f64], v: &mut [f64]) {
+    if let Some(reach) = a.upper {
+        return upper_matvec(a, reach, x, v);
+    }
     v.par_chunks_mut(CHUNK).enumerate().for_each(|(c, vc)| {
         for (o, vk) in vc.iter_mut().enumerate() {
             *vk = row_product(a, c * CHUNK + o, x);
         }
     });
+}
+
+/// `v = A x` for a matrix stored as its upper triangle. Each stored a_kj
+/// adds a_kj x_j to row k and a_kj x_k to row j (j > k, j a row). Rows go
+/// in blocks of at least `reach + 1` rows, so row k's updates land in its
+/// own block or the next: the even blocks run in parallel, each with the
+/// next block's slice of `v`, then the odd ones. The blocks depend on the
+/// matrix alone and every row's additions come in a fixed order, so the
+/// result does not depend on the thread count.
+fn upper_matvec(a: CsrRef<'_>, reach: usize, x: &[f64], v: &mut [f64]) {
+    let n = v.len();
+    let block = (reach + 1).max(CHUNK);
+    let pass = |v: &mut [f64], first: usize, zero: bool| {
+        let pair = 2 * block;
+        v[first.min(n)..]
+            .par_chunks_mut(pair)
+            .enumerate()
+            .for_each(|(c, vc)| {
+                let base = first + c * pair;
+                if zero {
+                    vc.iter_mut().for_each(|y| *y = 0.0);
+                }
+                let rows = base..(base + block).min(n);
+                for k in rows {
+                    let (s, e) = (a.row_start[k] as usize, a.row_start[k + 1] as usize);
+                    let xk = x[k];
+                    // The diagonal first, then the row's other entries with
+                    // their transposes, four partial sums as in row_product
+                    // (one loop doing both ran faster than two loops).
+                    let mut acc = [f64::from(a.val[s]) * xk, 0.0, 0.0, 0.0];
+                    let (val, col) = (&a.val[s + 1..e], &a.col[s + 1..e]);
+                    let mut add = |l: usize, w: Entry, j: u32| {
+                        let (j, w) = (j as usize, f64::from(w));
+                        acc[l] += w * x[j];
+                        if j < n {
+                            vc[j - base] += w * xk;
+                        }
+                    };
+                    let (vq, vr) = val.split_at(val.len() & !3);
+                    let (cq, cr) = col.split_at(vq.len());
+                    for (w, j) in vq.chunks_exact(4).zip(cq.chunks_exact(4)) {
+                        for l in 0..4 {
+                            add(l, w[l], j[l]);
+                        }
+                    }
+                    for (w, j) in vr.iter().zip(cr) {
+                        add(1, *w, *j);
+                    }
+                    vc[k - base] += (acc[0] + acc[1]) + (acc[2] + acc[3]);
+                }
+            });
+    };
+    // Even blocks (zeroing their pair of blocks first), then odd ones.
+    pass(v, 0, true);
+    pass(v, block, false);
 }
 
 /// Groups unknowns by `key >> shift` (`order` sorted by key): aggregate ids
@@ -197,13 +272,54 @@ fn group(lv: &mut Level, order: &[u32], shift: u32) -> Vec<u64> {
     keys
 }
 
-/// CSR pieces: row starts (or lengths), columns, values and diagonal.
-type CsrParts = (Vec<u32>, Vec<u32>, Vec<Entry>, Vec<f64>);
+/// CSR pieces: row starts (or a chunk's row lengths), columns, values
+/// and diagonal.
+type Rows<S> = (Vec<u32>, Vec<u32>, Vec<S>, Vec<f64>);
+/// A CSR matrix of stored entries.
+type CsrParts = Rows<Entry>;
+/// One chunk's coarse rows with f64 sums.
+type RowParts = Rows<f64>;
 
-/// Galerkin product `P^T A P` for piecewise-constant P: the coarse CSR and
-/// its diagonal.
-fn galerkin(a: CsrRef<'_>, lv: &Level, nc: usize) -> CsrParts {
-    let parts: Vec<CsrParts> = (0..nc.div_ceil(GALERKIN_CHUNK))
+/// Adds `v` to column `cj` of the row begun at `start` of `cols`/`vals`
+/// (`mark[cj]` its slot there, or u32::MAX).
+fn accumulate(
+    mark: &mut [u32],
+    cols: &mut Vec<u32>,
+    vals: &mut Vec<f64>,
+    start: usize,
+    cj: usize,
+    v: f64,
+) {
+    if mark[cj] == u32::MAX {
+        mark[cj] = (cols.len() - start) as u32;
+        cols.push(cj as u32);
+        vals.push(v);
+    } else {
+        vals[start + mark[cj] as usize] += v;
+    }
+}
+
+/// Ends a row begun at `start`: clears its marks and returns its entry in
+/// column `ci` (0 if none).
+fn close_row(mark: &mut [u32], cols: &[u32], vals: &[f64], start: usize, ci: usize) -> f64 {
+    let mut d = 0.0;
+    for s in start..cols.len() {
+        let cj = cols[s] as usize;
+        mark[cj] = u32::MAX;
+        if cj == ci {
+            d = vals[s];
+        }
+    }
+    d
+}
+
+/// Rows of `P^T A P` over `a`'s stored entries, per chunk of
+/// [`GALERKIN_CHUNK`] coarse rows, in f64. With `off_diagonal` the fine
+/// diagonal entries are left out of the rows and their sum over each
+/// aggregate is the returned diagonal.
+fn coarse_rows(a: CsrRef<'_>, lv: &Level, nc: usize, off_diagonal: bool) -> Vec<RowParts> {
+    let n = a.rows();
+    (0..nc.div_ceil(GALERKIN_CHUNK))
         .into_par_iter()
         .map_init(
             || vec![u32::MAX; nc],
@@ -216,36 +332,39 @@ fn galerkin(a: CsrRef<'_>, lv: &Level, nc: usize) -> CsrParts {
                 for ci in rows {
                     let start = cols.len();
                     let (ms, me) = (lv.mem_start[ci] as usize, lv.mem_start[ci + 1] as usize);
+                    let mut dsum = 0.0;
                     for &i in &lv.mem[ms..me] {
                         let i = i as usize;
                         for q in a.row_start[i] as usize..a.row_start[i + 1] as usize {
-                            let cj = lv.agg[a.col[q] as usize] as usize;
+                            let j = a.col[q] as usize;
                             let v = f64::from(a.val[q]);
-                            if mark[cj] == u32::MAX {
-                                mark[cj] = (cols.len() - start) as u32;
-                                cols.push(cj as u32);
-                                vals.push(v);
-                            } else {
-                                vals[start + mark[cj] as usize] += v;
+                            if off_diagonal && j == i {
+                                dsum += v;
+                            } else if j < n {
+                                accumulate(
+                                    mark,
+                                    &mut cols,
+                                    &mut vals,
+                                    start,
+                                    lv.agg[j] as usize,
+                                    v,
+                                );
                             }
                         }
                     }
-                    let mut d = 0.0;
-                    for s in start..cols.len() {
-                        let cj = cols[s] as usize;
-                        mark[cj] = u32::MAX;
-                        if cj == ci {
-                            d = vals[s];
-                        }
-                    }
+                    let d = close_row(mark, &cols, &vals, start, ci);
                     lens.push((cols.len() - start) as u32);
-                    diag.push(d);
+                    diag.push(if off_diagonal { dsum } else { d });
                 }
-                let vals: Vec<Entry> = vals.iter().map(|&v| v as Entry).collect();
                 (lens, cols, vals, diag)
             },
         )
-        .collect();
+        .collect()
+}
+
+/// Joins per-chunk rows into one CSR, each value mapped by `f` (rounded
+/// to [`Entry`], or kept).
+fn join<S: Copy, T>(parts: Vec<Rows<S>>, nc: usize, f: impl Fn(S) -> T) -> Rows<T> {
     let nnz: usize = parts.iter().map(|p| p.1.len()).sum();
     let mut row_start = Vec::with_capacity(nc + 1);
     let mut col = Vec::with_capacity(nnz);
@@ -259,10 +378,75 @@ fn galerkin(a: CsrRef<'_>, lv: &Level, nc: usize) -> CsrParts {
             row_start.push(acc);
         }
         col.extend_from_slice(&c);
-        val.extend_from_slice(&v);
+        val.extend(v.iter().map(|&v| f(v)));
         diag.extend_from_slice(&d);
     }
     (row_start, col, val, diag)
+}
+
+/// Galerkin product `P^T A P` for piecewise-constant P: the coarse CSR
+/// (every entry stored) and its diagonal.
+fn galerkin(a: CsrRef<'_>, lv: &Level, nc: usize) -> CsrParts {
+    if a.upper.is_none() {
+        return join(coarse_rows(a, lv, nc, false), nc, |v| v as Entry);
+    }
+    // A = D + U + U^T (U the stored strict upper triangle), so with
+    // G = P^T U P: P^T A P = P^T D P + G + G^T. G(ci, cj) + G(cj, ci) is
+    // the same sum both ways, so the coarse matrix is exactly symmetric.
+    let g = join(coarse_rows(a, lv, nc, true), nc, |v| v);
+    let (gs, gc, gv, dsum) = &g;
+    // G^T by counting sort: for each column, the G rows holding it (in
+    // order) and where their entries are.
+    let mut ts = vec![0u32; nc + 1];
+    for &c in gc {
+        ts[c as usize + 1] += 1;
+    }
+    for k in 1..=nc {
+        ts[k] += ts[k - 1];
+    }
+    let mut next = ts.clone();
+    let (mut tr, mut tq) = (vec![0u32; gc.len()], vec![0u32; gc.len()]);
+    for r in 0..nc {
+        for q in gs[r] as usize..gs[r + 1] as usize {
+            let slot = &mut next[gc[q] as usize];
+            tr[*slot as usize] = r as u32;
+            tq[*slot as usize] = q as u32;
+            *slot += 1;
+        }
+    }
+    drop(next);
+    let parts: Vec<CsrParts> = (0..nc.div_ceil(GALERKIN_CHUNK))
+        .into_par_iter()
+        .map_init(
+            || vec![u32::MAX; nc],
+            |mark, c| {
+                let rows = c * GALERKIN_CHUNK..((c + 1) * GALERKIN_CHUNK).min(nc);
+                let mut lens = Vec::with_capacity(rows.len());
+                let mut cols: Vec<u32> = Vec::new();
+                let mut vals: Vec<f64> = Vec::new();
+                let mut diag = Vec::with_capacity(rows.len());
+                for ci in rows {
+                    let start = cols.len();
+                    for q in gs[ci] as usize..gs[ci + 1] as usize {
+                        accumulate(mark, &mut cols, &mut vals, start, gc[q] as usize, gv[q]);
+                    }
+                    for t in ts[ci] as usize..ts[ci + 1] as usize {
+                        let (r, q) = (tr[t] as usize, tq[t] as usize);
+                        accumulate(mark, &mut cols, &mut vals, start, r, gv[q]);
+                    }
+                    accumulate(mark, &mut cols, &mut vals, start, ci, dsum[ci]);
+                    diag.push(close_row(mark, &cols, &vals, start, ci));
+                    lens.push((cols.len() - start) as u32);
+                }
+                // Rounded here: the chunk's f64 sums are not all held at once.
+                let vals: Vec<Entry> = vals.iter().map(|&v| v as Entry).collect();
+                (lens, cols, vals, diag)
+            },
+        )
+        .collect();
+    // G and its transpose are done with before the rows are joined.
+    drop((g, tr, tq, ts));
+    join(parts, nc, |v| v)
 }
 
 /// Adds the n x n sparse `a` into the row-major dense `out`.
@@ -270,7 +454,11 @@ fn add_dense(a: CsrRef<'_>, out: &mut [f64]) {
     let n = a.rows();
     for i in 0..n {
         for q in a.row_start[i] as usize..a.row_start[i + 1] as usize {
-            out[i * n + a.col[q] as usize] += f64::from(a.val[q]);
+            let (j, v) = (a.col[q] as usize, f64::from(a.val[q]));
+            out[i * n + j] += v;
+            if a.upper.is_some() && j != i {
+                out[j * n + i] += v;
+            }
         }
     }
 }
@@ -394,6 +582,7 @@ impl Multigrid {
                         row_start: &lv.row_start,
                         col: &lv.col,
                         val: &lv.val,
+                        upper: None,
                     }
                 };
                 galerkin(op, lv, nc)
@@ -429,6 +618,7 @@ impl Multigrid {
                     row_start: &lv.row_start,
                     col: &lv.col,
                     val: &lv.val,
+                    upper: None,
                 }
             };
             add_dense(op, &mut self.chol);
@@ -465,6 +655,7 @@ impl Multigrid {
             row_start: &lv.row_start,
             col: &lv.col,
             val: &lv.val,
+            upper: None,
         }
     }
 
@@ -645,6 +836,126 @@ mod tests {
                 let half: Vec<u64> = cell[..d].iter().map(|c| c / 2).collect();
                 assert_eq!(morton(&cell[..d]) >> d, morton(&half));
             }
+        }
+    }
+
+    /// A random symmetric matrix of `n` rows whose entries lie within
+    /// `reach` of the diagonal, as (full CSR, upper-triangle CSR, reach).
+    #[allow(clippy::type_complexity)]
+    fn banded(
+        n: usize,
+        reach: usize,
+    ) -> (
+        (Vec<u32>, Vec<u32>, Vec<Entry>),
+        (Vec<u32>, Vec<u32>, Vec<Entry>),
+        usize,
+    ) {
+        let mut seed = 99u64;
+        let mut rnd = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as usize
+        };
+        let mut rows: Vec<Vec<(u32, Entry)>> = vec![Vec::new(); n];
+        let mut far = 0;
+        for k in 0..n {
+            rows[k].push((k as u32, 10.0 + (k % 7) as Entry));
+            for _ in 0..3 {
+                let j = k + 1 + rnd() % reach;
+                if j < n && !rows[k].iter().any(|e| e.0 as usize == j) {
+                    let v = -((rnd() % 1000) as Entry) / 997.0;
+                    rows[k].push((j as u32, v));
+                    rows[j].push((k as u32, v));
+                    far = far.max(j - k);
+                }
+            }
+        }
+        let csr = |keep: &dyn Fn(usize, u32) -> bool| {
+            let (mut rs, mut c, mut v) = (vec![0u32], Vec::new(), Vec::new());
+            for (k, r) in rows.iter().enumerate() {
+                for &(j, w) in r.iter().filter(|e| keep(k, e.0)) {
+                    c.push(j);
+                    v.push(w);
+                }
+                rs.push(c.len() as u32);
+            }
+            (rs, c, v)
+        };
+        (csr(&|_, _| true), csr(&|k, j| j as usize >= k), far)
+    }
+
+    /// The upper-triangle product and Galerkin product equal the full
+    /// storage's, across blocks longer than a chunk (reach > CHUNK).
+    #[test]
+    fn upper_triangle_storage_gives_the_full_products() {
+        for (n, reach) in [(3000, 40), (30_000, 300), (40_000, 6000)] {
+            let (f, u, far) = banded(n, reach);
+            let full = CsrRef {
+                row_start: &f.0,
+                col: &f.1,
+                val: &f.2,
+                upper: None,
+            };
+            let up = CsrRef {
+                row_start: &u.0,
+                col: &u.1,
+                val: &u.2,
+                upper: Some(far),
+            };
+            let x: Vec<f64> = (0..n)
+                .map(|k| ((k * 37 % 101) as f64 * 0.1).sin())
+                .collect();
+            let (mut yf, mut yu) = (vec![0.0; n], vec![7.0; n]);
+            matvec(full, &x, &mut yf);
+            matvec(up, &x, &mut yu);
+            let err = (0..n).map(|k| (yf[k] - yu[k]).abs()).fold(0.0, f64::max);
+            assert!(err < 1e-12, "n {n}: product differs by {err:e}");
+            let (mut tf, mut tu) = (vec![0.0; n], vec![0.0; n]);
+            residual(full, &x, &yf, &mut tf);
+            residual(up, &x, &yf, &mut tu);
+            assert!(tu.iter().all(|t| t.abs() < 1e-12), "residual of an exact b");
+            // Aggregates of 8 consecutive unknowns.
+            let mut lv = Level {
+                key: (0..n as u64).map(|k| k / 8).collect(),
+                ..Level::default()
+            };
+            let order: Vec<u32> = (0..n as u32).collect();
+            let nc = group(&mut lv, &order, 0).len();
+            let (gf, gu) = (galerkin(full, &lv, nc), galerkin(up, &lv, nc));
+            let dense = |g: &CsrParts| {
+                let a = CsrRef {
+                    row_start: &g.0,
+                    col: &g.1,
+                    val: &g.2,
+                    upper: None,
+                };
+                let mut d = vec![0.0; nc.min(2000) * nc.min(2000)];
+                for i in 0..nc.min(2000) {
+                    for q in a.row_start[i] as usize..a.row_start[i + 1] as usize {
+                        if (a.col[q] as usize) < nc.min(2000) {
+                            d[i * nc.min(2000) + a.col[q] as usize] += f64::from(a.val[q]);
+                        }
+                    }
+                }
+                d
+            };
+            let (df, du) = (dense(&gf), dense(&gu));
+            let err = df
+                .iter()
+                .zip(&du)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            assert!(err < 1e-5, "n {n}: coarse matrices differ by {err:e}");
+            let derr =
+                gf.3.iter()
+                    .zip(&gu.3)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+            assert!(derr < 1e-5, "n {n}: coarse diagonals differ by {derr:e}");
+            // Exactly symmetric.
+            let m = nc.min(2000);
+            assert!((0..m).all(|i| (0..m).all(|j| du[i * m + j] == du[j * m + i])));
         }
     }
 

@@ -76,29 +76,28 @@ pub struct Coarse {
 pub const COARSE_REBUILD: usize = 10;
 
 /// The matrix a rank's multigrid works on: the whole system in one
-/// process, the rows' own block when there are ghost columns.
+/// process, the rows' own block when there are ghost columns (both the
+/// upper triangle, `reach` the largest stored `j - k`).
 fn own_block<'a>(
     row_start: &'a [u32],
     col: &'a [u32],
     val: &'a [Entry],
     block: &'a (Vec<u32>, Vec<u32>, Vec<Entry>),
+    upper: Option<usize>,
 ) -> CsrRef<'a> {
-    if block.0.is_empty() {
-        CsrRef {
-            row_start,
-            col,
-            val,
-        }
+    let (row_start, col, val) = if block.0.is_empty() {
+        (row_start, col, val)
     } else {
-        CsrRef {
-            row_start: &block.0,
-            col: &block.1,
-            val: &block.2,
-        }
+        (&block.0[..], &block.1[..], &block.2[..])
+    };
+    CsrRef {
+        row_start,
+        col,
+        val,
+        upper,
     }
 }
 
-/// A cell id from per-axis cell coordinates (21 bits each, offset).
 fn coarse_cell(c: &[i64]) -> u64 {
     c.iter().enumerate().fold(0u64, |id, (a, &x)| {
         id | (((x + (1 << 20)).clamp(0, (1 << 21) - 1) as u64) << (21 * a))
@@ -107,6 +106,9 @@ fn coarse_cell(c: &[i64]) -> u64 {
 
 /// Rows per parallel task in the solver: small systems run on one thread.
 const CHUNK: usize = 4096;
+
+/// Rows per parallel task in the assembly.
+const FILL_ROWS: usize = 1024;
 
 type Chunks3<'a> = rayon::iter::Zip<
     rayon::iter::Zip<rayon::slice::ChunksMut<'a, f64>, rayon::slice::ChunksMut<'a, f64>>,
@@ -166,11 +168,21 @@ pub struct Ppe {
     pub rows: usize,
     /// Unknown index of each particle, or [`NOT_UNKNOWN`].
     pub unknown: Vec<u32>,
+    /// The matrix by rows, the diagonal first in each row; with `upper`
+    /// its upper triangle: row k holds the columns j > k (a_kj stands for
+    /// a_jk too) and every ghost column (ghosts have no rows here).
     pub row_start: Vec<u32>,
     pub col: Vec<u32>,
     /// Off-diagonal and diagonal entries, stored in single precision
     /// ([`Entry`]); `diag` keeps the diagonal in f64 for the preconditioners.
     pub val: Vec<Entry>,
+    /// Store the upper triangle only (`mps.ppe_upper_triangle`): half the
+    /// matrix's bytes, the largest item of a 3D step's memory, for a
+    /// product that then scatters each entry's transpose and runs slower.
+    pub upper: bool,
+    /// With `upper`, the largest `j - k` of a stored entry between two
+    /// rows (the symmetric product's blocks are at least this long).
+    pub reach: usize,
     pub diag: Vec<f64>,
     pub rhs: Vec<f64>,
     /// Solution (and warm start).
@@ -278,19 +290,30 @@ impl Ppe {
             self.unknown[i as usize] = (m + g) as u32;
         }
         self.particle.extend_from_slice(&ghosts);
-        // Row lengths: the diagonal plus unknown neighbours.
+        // Row lengths: the diagonal plus the unknown neighbours numbered
+        // after the row (the upper triangle; a_ij = a_ji); the reach is the
+        // largest `j - k` of a stored entry between rows.
         let unknown = &self.unknown;
         let particle = &self.particle[..m];
-        let lens: Vec<u32> = particle
+        let upper = self.upper;
+        let (lens, reaches): (Vec<u32>, Vec<u32>) = particle
             .par_iter()
-            .map(|&i| {
-                1 + nl
-                    .of(i as usize)
-                    .iter()
-                    .filter(|&&j| unknown[j as usize] != NOT_UNKNOWN)
-                    .count() as u32
+            .enumerate()
+            .map(|(k, &i)| {
+                let (mut len, mut reach) = (1u32, 0u32);
+                for &j in nl.of(i as usize) {
+                    let u = unknown[j as usize];
+                    if u != NOT_UNKNOWN && (!upper || u as usize > k) {
+                        len += 1;
+                        if u as usize > k && (u as usize) < m {
+                            reach = reach.max(u - k as u32);
+                        }
+                    }
+                }
+                (len, reach)
             })
-            .collect();
+            .unzip();
+        self.reach = reaches.into_iter().max().unwrap_or(0) as usize;
         self.row_start.clear();
         self.row_start.reserve(m + 1);
         self.row_start.push(0);
@@ -305,22 +328,24 @@ impl Ppe {
         self.diag.resize(m, 0.0);
         let multigrid = self.solver == PpeSolver::Multigrid;
         // Nearest-neighbour distance per row (multigrid cell size estimate).
-        let mut near = vec![0.0; if multigrid { m } else { 0 }];
-        // Fill rows in parallel: split the CSR arrays at row boundaries.
+        let mut near = vec![0.0; m];
+        // Fill rows in parallel, FILL_ROWS rows a task, the CSR arrays split
+        // at those rows' bounds (a slice per row cost 32 bytes a row at the
+        // step's memory peak).
         let row_start = &self.row_start;
-        let mut col_rows: Vec<&mut [u32]> = Vec::with_capacity(m);
-        let mut val_rows: Vec<&mut [Entry]> = Vec::with_capacity(m);
+        let tasks = m.div_ceil(FILL_ROWS);
+        let mut pieces: Vec<(&mut [u32], &mut [Entry])> = Vec::with_capacity(tasks);
         {
             let mut c = self.col.as_mut_slice();
             let mut v = self.val.as_mut_slice();
-            for k in 0..m {
-                let len = (row_start[k + 1] - row_start[k]) as usize;
+            for t in 0..tasks {
+                let (k0, k1) = (t * FILL_ROWS, ((t + 1) * FILL_ROWS).min(m));
+                let len = (row_start[k1] - row_start[k0]) as usize;
                 let (a, b) = c.split_at_mut(len);
-                col_rows.push(a);
                 c = b;
-                let (a, b) = v.split_at_mut(len);
-                val_rows.push(a);
-                v = b;
+                let (x, y) = v.split_at_mut(len);
+                v = y;
+                pieces.push((a, x));
             }
         }
         let void_n0 = self.void_n0;
@@ -344,7 +369,7 @@ impl Ppe {
                 let w = weight(r, re_lap);
                 d += w;
                 let u = unknown[j];
-                if u != NOT_UNKNOWN {
+                if u != NOT_UNKNOWN && (!upper || u as usize > k) {
                     cols[slot] = u;
                     vals[slot] = -w as Entry;
                     slot += 1;
@@ -363,24 +388,23 @@ impl Ppe {
             *diag = d;
             rmin
         };
-        if multigrid {
-            col_rows
-                .into_par_iter()
-                .zip(val_rows.into_par_iter())
-                .zip(self.diag.par_iter_mut())
-                .zip(near.par_iter_mut())
-                .enumerate()
-                .for_each(|(k, (((cols, vals), diag), near))| *near = fill(k, cols, vals, diag));
-        } else {
-            col_rows
-                .into_par_iter()
-                .zip(val_rows.into_par_iter())
-                .zip(self.diag.par_iter_mut())
-                .enumerate()
-                .for_each(|(k, ((cols, vals), diag))| {
-                    fill(k, cols, vals, diag);
-                });
-        }
+        pieces
+            .into_par_iter()
+            .zip(self.diag.par_chunks_mut(FILL_ROWS))
+            .zip(near.par_chunks_mut(FILL_ROWS))
+            .enumerate()
+            .for_each(|(t, (((cols, vals), diag), near))| {
+                let k0 = t * FILL_ROWS;
+                let base = row_start[k0] as usize;
+                for (o, (d, r)) in diag.iter_mut().zip(near.iter_mut()).enumerate() {
+                    let k = k0 + o;
+                    let (s, e) = (
+                        row_start[k] as usize - base,
+                        row_start[k + 1] as usize - base,
+                    );
+                    *r = fill(k, &mut cols[s..e], &mut vals[s..e], d);
+                }
+            });
         self.rhs = particle.par_iter().map(|&i| rhs_of(i as usize)).collect();
         self.x = self
             .particle
@@ -464,13 +488,20 @@ impl Ppe {
             .map(|&id| local.binary_search(&id).expect("a local cell") as u32)
             .collect();
         let mut acc: Vec<Vec<(u32, f64)>> = vec![Vec::new(); local.len()];
+        let mut add = |ci: u32, cj: u32, v: f64| {
+            let row = &mut acc[ci as usize];
+            match row.iter_mut().find(|(c, _)| *c == cj) {
+                Some((_, s)) => *s += v,
+                None => row.push((cj, v)),
+            }
+        };
         for k in 0..self.rows {
-            let row = &mut acc[at[k] as usize];
             for e in self.row_start[k] as usize..self.row_start[k + 1] as usize {
-                let j = at[self.col[e] as usize];
-                match row.iter_mut().find(|(cj, _)| *cj == j) {
-                    Some((_, v)) => *v += f64::from(self.val[e]),
-                    None => row.push((j, f64::from(self.val[e]))),
+                let (u, v) = (self.col[e] as usize, f64::from(self.val[e]));
+                add(at[k], at[u], v);
+                // The stored upper triangle: a_ku stands for a_uk too.
+                if self.upper && u > k && u < self.rows {
+                    add(at[u], at[k], v);
                 }
             }
         }
@@ -569,14 +600,27 @@ impl Ppe {
             .collect()
     }
 
-    /// `q = A p` and returns `p . q` (fused; per-chunk partial sums added
-    /// in order, so the result does not depend on the thread count).
-    fn matvec_dot(row_start: &[u32], col: &[u32], val: &[Entry], p: &[f64], q: &mut [f64]) -> f64 {
+    /// `q = A p` and returns `p . q` (per-chunk partial sums added in
+    /// order, so the result does not depend on the thread count).
+    fn matvec_dot(
+        row_start: &[u32],
+        col: &[u32],
+        val: &[Entry],
+        upper: Option<usize>,
+        p: &[f64],
+        q: &mut [f64],
+    ) -> f64 {
         let a = CsrRef {
             row_start,
             col,
             val,
+            upper,
         };
+        if upper.is_some() {
+            multigrid::matvec(a, p, q);
+            return reduce::dot(&p[..q.len()], q);
+        }
+        // Fused with the dot product, chunk by chunk.
         let parts: Vec<f64> = q
             .par_chunks_mut(CHUNK)
             .enumerate()
@@ -596,7 +640,19 @@ impl Ppe {
 
     /// `y = A x` with the assembled matrix; returns `x . y`.
     pub fn product(&self, x: &[f64], y: &mut [f64]) -> f64 {
-        Self::matvec_dot(&self.row_start, &self.col, &self.val, x, y)
+        Self::matvec_dot(
+            &self.row_start,
+            &self.col,
+            &self.val,
+            self.upper_reach(),
+            x,
+            y,
+        )
+    }
+
+    /// The stored form for [`CsrRef::upper`].
+    fn upper_reach(&self) -> Option<usize> {
+        self.upper.then_some(self.reach)
     }
 
     /// Solves the assembled system to `|r| <= tol |b|` (at most `max_iter`
@@ -652,7 +708,14 @@ impl Ppe {
     /// `q = A x` for the current `x` (its ghosts refreshed first).
     fn residual_product<R: Ranks + ?Sized>(&mut self, ranks: &R) {
         ranks.ghosts(&self.unknown, &mut self.x);
-        Self::matvec_dot(&self.row_start, &self.col, &self.val, &self.x, &mut self.q);
+        Self::matvec_dot(
+            &self.row_start,
+            &self.col,
+            &self.val,
+            self.upper_reach(),
+            &self.x,
+            &mut self.q,
+        );
     }
 
     /// `q = A p` (ghosts of p refreshed first) and the global `p . q`.
@@ -662,6 +725,7 @@ impl Ppe {
             &self.row_start,
             &self.col,
             &self.val,
+            self.upper_reach(),
             &self.p,
             &mut self.q,
         )];
@@ -745,7 +809,13 @@ impl Ppe {
             // Assembled without keys (multigrid switched on after assembly).
             self.key = (0..m as u64).collect();
         }
-        let a = own_block(&self.row_start, &self.col, &self.val, &self.block);
+        let a = own_block(
+            &self.row_start,
+            &self.col,
+            &self.val,
+            &self.block,
+            self.upper_reach(),
+        );
         self.mg.setup(a, &self.diag, &self.key, self.dim.max(1));
         let two_level = self.coarse.size > 0.0 && ranks.size() > 1;
         if two_level {
@@ -775,7 +845,13 @@ impl Ppe {
         // z.r_old = z.r + alpha z.q_old.
         let flexible = self.mg.kcycle;
         while goal.going(rnorm, it) {
-            let a = own_block(&self.row_start, &self.col, &self.val, &self.block);
+            let a = own_block(
+                &self.row_start,
+                &self.col,
+                &self.val,
+                &self.block,
+                self.upper_reach(),
+            );
             self.mg.apply(a, &self.r, &mut self.z);
             if two_level {
                 self.coarse_correct(ranks);
@@ -891,6 +967,11 @@ mod tests {
     /// Particles on an `n x n` lattice of unit spacing, jittered by up to
     /// `jitter`, with the outer row on each side Dirichlet; radius 4 as in 2D.
     fn lattice_ppe(n: usize, jitter: f64, solver: PpeSolver) -> Ppe {
+        lattice_ppe_stored(n, jitter, solver, false)
+    }
+
+    /// [`lattice_ppe`], the upper triangle stored if `upper`.
+    fn lattice_ppe_stored(n: usize, jitter: f64, solver: PpeSolver, upper: bool) -> Ppe {
         let mut seed = 12345u64;
         let mut rnd = move || {
             seed = seed
@@ -920,6 +1001,7 @@ mod tests {
         };
         let mut ppe = Ppe {
             solver,
+            upper,
             ..Ppe::default()
         };
         ppe.assemble_rows(
@@ -961,22 +1043,43 @@ mod tests {
 
     #[test]
     fn multigrid_result_does_not_depend_on_the_thread_count() {
-        let run = |k: usize| {
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(k)
-                .build()
-                .unwrap()
-                .install(|| {
-                    let mut g = lattice_ppe(110, 0.3, PpeSolver::Multigrid);
-                    let rep = g.solve(1e-10, 1000);
-                    (rep, g.x)
-                })
-        };
-        let (r1, x1) = run(1);
-        let (r2, x2) = run(2);
-        assert!(r1.converged, "{r1:?}");
-        assert_eq!(r1, r2);
-        assert!(x1.iter().zip(&x2).all(|(a, b)| a.to_bits() == b.to_bits()));
+        for upper in [false, true] {
+            let run = |k: usize| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(k)
+                    .build()
+                    .unwrap()
+                    .install(|| {
+                        let mut g = lattice_ppe_stored(110, 0.3, PpeSolver::Multigrid, upper);
+                        let rep = g.solve(1e-10, 1000);
+                        (rep, g.x)
+                    })
+            };
+            let (r1, x1) = run(1);
+            let (r2, x2) = run(2);
+            assert!(r1.converged, "{r1:?}");
+            assert_eq!(r1, r2);
+            assert!(x1.iter().zip(&x2).all(|(a, b)| a.to_bits() == b.to_bits()));
+        }
+    }
+
+    /// The upper triangle holds the diagonal and half the off-diagonal
+    /// entries, and both solvers reach the full matrix's solution on it.
+    #[test]
+    fn upper_triangle_ppe_solves_as_the_full_one() {
+        for solver in [PpeSolver::Jacobi, PpeSolver::Multigrid] {
+            let mut full = lattice_ppe_stored(120, 0.3, solver, false);
+            let mut up = lattice_ppe_stored(120, 0.3, solver, true);
+            let m = full.rows;
+            assert_eq!(up.val.len(), (full.val.len() + m) / 2);
+            assert!(up.reach > 0 && up.reach < m);
+            let (rf, ru) = (full.solve(1e-11, 20_000), up.solve(1e-11, 20_000));
+            assert!(rf.converged && ru.converged, "{rf:?} {ru:?}");
+            let d = relative_difference(&up.x, &full.x);
+            assert!(d < 1e-8, "{solver:?}: relative difference {d:e}");
+            // The same iterations give the same residuals, up to rounding.
+            assert!(ru.iterations.abs_diff(rf.iterations) <= 1, "{rf:?} {ru:?}");
+        }
     }
 
     /// Prints Jacobi against multigrid on the benchmark's 2D scene

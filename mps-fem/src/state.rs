@@ -190,6 +190,7 @@ impl<const D: usize> Simulation<D> {
             clamp_negative_pressure: m.clamp_negative_pressure,
             gradient: m.gradient,
             ppe_solver: m.ppe_solver,
+            ppe_upper_triangle: m.ppe_upper_triangle,
             void_dirichlet: m.void_dirichlet,
         };
         let v0 = scene
@@ -772,23 +773,25 @@ impl<const D: usize> Simulation<D> {
         let n = fluid.particles.len();
         let l0 = fluid.params.l0;
         let r = fluid.ops.re.max(fluid.ops.re_lap) / l0;
-        (n as f64 * bytes_per_particle(D, r)) as usize
+        (n as f64 * bytes_per_particle(D, r, fluid.ppe.upper)) as usize
     }
 }
 
 /// Estimated peak bytes a particle costs in dimension `dim` with the
 /// largest interaction radius `r` (in particle spacings): its neighbour
-/// list (4 B) and PPE row entries (a u32 column and an
-/// [`crate::multigrid::Entry`]) at the lattice neighbour count, its arrays
-/// and scratch.
-pub fn bytes_per_particle(dim: usize, r: f64) -> f64 {
+/// list (4 B) and its PPE row entries (a u32 column and an
+/// [`crate::multigrid::Entry`] each; half of them if `upper`, the upper
+/// triangle) at the lattice neighbour count, its arrays and scratch.
+pub fn bytes_per_particle(dim: usize, r: f64, upper: bool) -> f64 {
     let ball = if dim == 2 {
         std::f64::consts::PI * r * r
     } else {
         4.0 / 3.0 * std::f64::consts::PI * r * r * r
     };
-    let entry = 4 + std::mem::size_of::<crate::multigrid::Entry>();
-    ball * (4 + entry) as f64 + (2 * 8 * dim + 18) as f64 * 2.0 + 80.0
+    // Per neighbour: its list entry and a PPE entry (half of one with the
+    // upper triangle).
+    let entry = crate::multigrid::ENTRY_BYTES as f64 / if upper { 2.0 } else { 1.0 };
+    ball * (4.0 + entry) + (2 * 8 * dim + 18) as f64 * 2.0 + 80.0
 }
 
 /// The memory this machine has free for a run (bytes): `MemAvailable` of
