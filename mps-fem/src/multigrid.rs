@@ -277,8 +277,6 @@ fn group(lv: &mut Level, order: &[u32], shift: u32) -> Vec<u64> {
 type Rows<S> = (Vec<u32>, Vec<u32>, Vec<S>, Vec<f64>);
 /// A CSR matrix of stored entries.
 type CsrParts = Rows<Entry>;
-/// One chunk's coarse rows with f64 sums.
-type RowParts = Rows<f64>;
 
 /// Adds `v` to column `cj` of the row begun at `start` of `cols`/`vals`
 /// (`mark[cj]` its slot there, or u32::MAX).
@@ -313,12 +311,14 @@ fn close_row(mark: &mut [u32], cols: &[u32], vals: &[f64], start: usize, ci: usi
     d
 }
 
-/// Rows of `P^T A P` over `a`'s stored entries, per chunk of
-/// [`GALERKIN_CHUNK`] coarse rows, in f64. With `off_diagonal` the fine
-/// diagonal entries are left out of the rows and their sum over each
-/// aggregate is the returned diagonal.
-fn coarse_rows(a: CsrRef<'_>, lv: &Level, nc: usize, off_diagonal: bool) -> Vec<RowParts> {
-    let n = a.rows();
+/// Coarse rows per chunk of [`GALERKIN_CHUNK`]: `row(ci, add)` adds row
+/// ci's terms by `add(cj, v)` (summed in f64 per column) and may return its
+/// diagonal (else the row's entry in column ci is); `round` maps the sums.
+fn chunk_rows<T: Send>(
+    nc: usize,
+    row: impl Fn(usize, &mut dyn FnMut(usize, f64)) -> Option<f64> + Sync,
+    round: impl Fn(f64) -> T + Sync,
+) -> Vec<Rows<T>> {
     (0..nc.div_ceil(GALERKIN_CHUNK))
         .into_par_iter()
         .map_init(
@@ -331,40 +331,53 @@ fn coarse_rows(a: CsrRef<'_>, lv: &Level, nc: usize, off_diagonal: bool) -> Vec<
                 let mut diag = Vec::with_capacity(rows.len());
                 for ci in rows {
                     let start = cols.len();
-                    let (ms, me) = (lv.mem_start[ci] as usize, lv.mem_start[ci + 1] as usize);
-                    let mut dsum = 0.0;
-                    for &i in &lv.mem[ms..me] {
-                        let i = i as usize;
-                        for q in a.row_start[i] as usize..a.row_start[i + 1] as usize {
-                            let j = a.col[q] as usize;
-                            let v = f64::from(a.val[q]);
-                            if off_diagonal && j == i {
-                                dsum += v;
-                            } else if j < n {
-                                accumulate(
-                                    mark,
-                                    &mut cols,
-                                    &mut vals,
-                                    start,
-                                    lv.agg[j] as usize,
-                                    v,
-                                );
-                            }
-                        }
-                    }
+                    let given = row(ci, &mut |cj, v| {
+                        accumulate(mark, &mut cols, &mut vals, start, cj, v)
+                    });
                     let d = close_row(mark, &cols, &vals, start, ci);
                     lens.push((cols.len() - start) as u32);
-                    diag.push(if off_diagonal { dsum } else { d });
+                    diag.push(given.unwrap_or(d));
                 }
-                (lens, cols, vals, diag)
+                // Rounded per chunk: the f64 sums are never all held at once.
+                (lens, cols, vals.iter().map(|&v| round(v)).collect(), diag)
             },
         )
         .collect()
 }
 
-/// Joins per-chunk rows into one CSR, each value mapped by `f` (rounded
-/// to [`Entry`], or kept).
-fn join<S: Copy, T>(parts: Vec<Rows<S>>, nc: usize, f: impl Fn(S) -> T) -> Rows<T> {
+/// Rows of `P^T A P` over `a`'s stored entries, values mapped by `round`.
+/// With `off_diagonal` the fine diagonal entries are left out of the rows
+/// and their sum over each aggregate is the returned diagonal.
+fn coarse_rows<T: Send>(
+    a: CsrRef<'_>,
+    lv: &Level,
+    nc: usize,
+    off_diagonal: bool,
+    round: impl Fn(f64) -> T + Sync,
+) -> Vec<Rows<T>> {
+    let n = a.rows();
+    let row = |ci: usize, add: &mut dyn FnMut(usize, f64)| {
+        let (ms, me) = (lv.mem_start[ci] as usize, lv.mem_start[ci + 1] as usize);
+        let mut dsum = 0.0;
+        for &i in &lv.mem[ms..me] {
+            let i = i as usize;
+            for q in a.row_start[i] as usize..a.row_start[i + 1] as usize {
+                let j = a.col[q] as usize;
+                let v = f64::from(a.val[q]);
+                if off_diagonal && j == i {
+                    dsum += v;
+                } else if j < n {
+                    add(lv.agg[j] as usize, v);
+                }
+            }
+        }
+        off_diagonal.then_some(dsum)
+    };
+    chunk_rows(nc, row, round)
+}
+
+/// Joins per-chunk rows into one CSR.
+fn join<T: Copy>(parts: Vec<Rows<T>>, nc: usize) -> Rows<T> {
     let nnz: usize = parts.iter().map(|p| p.1.len()).sum();
     let mut row_start = Vec::with_capacity(nc + 1);
     let mut col = Vec::with_capacity(nnz);
@@ -378,7 +391,7 @@ fn join<S: Copy, T>(parts: Vec<Rows<S>>, nc: usize, f: impl Fn(S) -> T) -> Rows<
             row_start.push(acc);
         }
         col.extend_from_slice(&c);
-        val.extend(v.iter().map(|&v| f(v)));
+        val.extend_from_slice(&v);
         diag.extend_from_slice(&d);
     }
     (row_start, col, val, diag)
@@ -388,12 +401,12 @@ fn join<S: Copy, T>(parts: Vec<Rows<S>>, nc: usize, f: impl Fn(S) -> T) -> Rows<
 /// (every entry stored) and its diagonal.
 fn galerkin(a: CsrRef<'_>, lv: &Level, nc: usize) -> CsrParts {
     if a.upper.is_none() {
-        return join(coarse_rows(a, lv, nc, false), nc, |v| v as Entry);
+        return join(coarse_rows(a, lv, nc, false, |v| v as Entry), nc);
     }
     // A = D + U + U^T (U the stored strict upper triangle), so with
     // G = P^T U P: P^T A P = P^T D P + G + G^T. G(ci, cj) + G(cj, ci) is
     // the same sum both ways, so the coarse matrix is exactly symmetric.
-    let g = join(coarse_rows(a, lv, nc, true), nc, |v| v);
+    let g = join(coarse_rows(a, lv, nc, true, |v| v), nc);
     let (gs, gc, gv, dsum) = &g;
     // G^T by counting sort: for each column, the G rows holding it (in
     // order) and where their entries are.
@@ -415,38 +428,20 @@ fn galerkin(a: CsrRef<'_>, lv: &Level, nc: usize) -> CsrParts {
         }
     }
     drop(next);
-    let parts: Vec<CsrParts> = (0..nc.div_ceil(GALERKIN_CHUNK))
-        .into_par_iter()
-        .map_init(
-            || vec![u32::MAX; nc],
-            |mark, c| {
-                let rows = c * GALERKIN_CHUNK..((c + 1) * GALERKIN_CHUNK).min(nc);
-                let mut lens = Vec::with_capacity(rows.len());
-                let mut cols: Vec<u32> = Vec::new();
-                let mut vals: Vec<f64> = Vec::new();
-                let mut diag = Vec::with_capacity(rows.len());
-                for ci in rows {
-                    let start = cols.len();
-                    for q in gs[ci] as usize..gs[ci + 1] as usize {
-                        accumulate(mark, &mut cols, &mut vals, start, gc[q] as usize, gv[q]);
-                    }
-                    for t in ts[ci] as usize..ts[ci + 1] as usize {
-                        let (r, q) = (tr[t] as usize, tq[t] as usize);
-                        accumulate(mark, &mut cols, &mut vals, start, r, gv[q]);
-                    }
-                    accumulate(mark, &mut cols, &mut vals, start, ci, dsum[ci]);
-                    diag.push(close_row(mark, &cols, &vals, start, ci));
-                    lens.push((cols.len() - start) as u32);
-                }
-                // Rounded here: the chunk's f64 sums are not all held at once.
-                let vals: Vec<Entry> = vals.iter().map(|&v| v as Entry).collect();
-                (lens, cols, vals, diag)
-            },
-        )
-        .collect();
+    let row = |ci: usize, add: &mut dyn FnMut(usize, f64)| {
+        for q in gs[ci] as usize..gs[ci + 1] as usize {
+            add(gc[q] as usize, gv[q]);
+        }
+        for t in ts[ci] as usize..ts[ci + 1] as usize {
+            add(tr[t] as usize, gv[tq[t] as usize]);
+        }
+        add(ci, dsum[ci]);
+        None
+    };
+    let parts = chunk_rows(nc, row, |v| v as Entry);
     // G and its transpose are done with before the rows are joined.
     drop((g, tr, tq, ts));
-    join(parts, nc, |v| v)
+    join(parts, nc)
 }
 
 /// Adds the n x n sparse `a` into the row-major dense `out`.

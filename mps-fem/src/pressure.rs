@@ -809,13 +809,8 @@ impl Ppe {
             // Assembled without keys (multigrid switched on after assembly).
             self.key = (0..m as u64).collect();
         }
-        let a = own_block(
-            &self.row_start,
-            &self.col,
-            &self.val,
-            &self.block,
-            self.upper_reach(),
-        );
+        let upper = self.upper_reach();
+        let a = own_block(&self.row_start, &self.col, &self.val, &self.block, upper);
         self.mg.setup(a, &self.diag, &self.key, self.dim.max(1));
         let two_level = self.coarse.size > 0.0 && ranks.size() > 1;
         if two_level {
@@ -845,13 +840,7 @@ impl Ppe {
         // z.r_old = z.r + alpha z.q_old.
         let flexible = self.mg.kcycle;
         while goal.going(rnorm, it) {
-            let a = own_block(
-                &self.row_start,
-                &self.col,
-                &self.val,
-                &self.block,
-                self.upper_reach(),
-            );
+            let a = own_block(&self.row_start, &self.col, &self.val, &self.block, upper);
             self.mg.apply(a, &self.r, &mut self.z);
             if two_level {
                 self.coarse_correct(ranks);
