@@ -76,8 +76,8 @@ pub struct Coarse {
 pub const COARSE_REBUILD: usize = 10;
 
 /// The matrix a rank's multigrid works on: the whole system in one
-/// process, the rows' own block when there are ghost columns (both the
-/// upper triangle, `reach` the largest stored `j - k`).
+/// process, the rows' own block when there are ghost columns; `upper` as
+/// [`CsrRef::upper`].
 fn own_block<'a>(
     row_start: &'a [u32],
     col: &'a [u32],
@@ -98,6 +98,7 @@ fn own_block<'a>(
     }
 }
 
+/// A cell id from per-axis cell coordinates (21 bits each, offset).
 fn coarse_cell(c: &[i64]) -> u64 {
     c.iter().enumerate().fold(0u64, |id, (a, &x)| {
         id | (((x + (1 << 20)).clamp(0, (1 << 21) - 1) as u64) << (21 * a))
