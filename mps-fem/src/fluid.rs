@@ -286,7 +286,7 @@ impl<const D: usize> Fluid<D> {
         let built = self.grid.build(&self.particles.pos);
         part.agree(built.map_err(|e| self.left_domain(e.index)))?;
         let order = std::mem::take(&mut self.grid.order);
-        self.particles.permute(&order);
+        self.particles.permute_with(&order, &mut self.scratch);
         part.reordered(&order, &self.particles.id);
         self.grid.order = order;
         self.grid.assume_sorted();

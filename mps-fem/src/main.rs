@@ -669,6 +669,7 @@ fn study(req: &mps_fem::study::Request, quiet: bool) -> ExitCode {
 }
 
 fn main() -> ExitCode {
+    mps_fem::memory::return_large_blocks();
     let cli = Cli::parse();
     match cli.command {
         Command::Check { case, dp, study } => {

@@ -11,6 +11,23 @@ pub fn peak_resident_bytes() -> Option<u64> {
     Some(kb * 1024)
 }
 
+/// Blocks of 4 MiB and more get their own mapping, given back to the
+/// system when freed (glibc's malloc). By default glibc raises that
+/// threshold (from 128 KiB up to 32 MiB) each time such a block is freed,
+/// after which a step's large buffers come from the heap and what they
+/// free stays resident: the resident peak of the 3D scene of 1e6
+/// particles grew by 28-45 MB a step over the live heap. Smaller blocks
+/// stay in the heap, reused without page faults (a fixed 128 KiB made
+/// the 2D scene of 1e5 particles 10 % slower). A no-op off glibc.
+pub fn return_large_blocks() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets an allocator parameter; it is called
+    // before the worker threads start.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 4 << 20);
+    }
+}
+
 /// Resets the peak resident set to the current one (clear_refs 5), so
 /// that a later [`peak_resident_bytes`] measures from here; a no-op where
 /// /proc is missing or read-only.

@@ -406,7 +406,10 @@ fn galerkin(a: CsrRef<'_>, lv: &Level, nc: usize) -> CsrParts {
     // A = D + U + U^T (U the stored strict upper triangle), so with
     // G = P^T U P: P^T A P = P^T D P + G + G^T. G(ci, cj) + G(cj, ci) is
     // the same sum both ways, so the coarse matrix is exactly symmetric.
-    let g = join(coarse_rows(a, lv, nc, true, |v| v), nc);
+    // G's sums are rounded to entries as the matrix's are (a third less
+    // scratch at the setup's peak; both halves round alike, so the
+    // coarse matrix stays exactly symmetric).
+    let g = join(coarse_rows(a, lv, nc, true, |v| v as Entry), nc);
     let (gs, gc, gv, dsum) = &g;
     // G^T by counting sort: for each column, the G rows holding it (in
     // order) and where their entries are.
@@ -430,10 +433,10 @@ fn galerkin(a: CsrRef<'_>, lv: &Level, nc: usize) -> CsrParts {
     drop(next);
     let row = |ci: usize, add: &mut dyn FnMut(usize, f64)| {
         for q in gs[ci] as usize..gs[ci + 1] as usize {
-            add(gc[q] as usize, gv[q]);
+            add(gc[q] as usize, f64::from(gv[q]));
         }
         for t in ts[ci] as usize..ts[ci + 1] as usize {
-            add(tr[t] as usize, gv[tq[t] as usize]);
+            add(tr[t] as usize, f64::from(gv[tq[t] as usize]));
         }
         add(ci, dsum[ci]);
         None
@@ -519,7 +522,9 @@ impl Multigrid {
     /// Builds the hierarchy for the fine matrix `a` with diagonal `diag`,
     /// whose unknown i lies in the cell of Morton key `key[i]` (cells of
     /// about two particle spacings, D = `dim` axes interleaved).
-    pub fn setup(&mut self, a: CsrRef<'_>, diag: &[f64], key: &[u64], dim: usize) {
+    /// `key` is the hierarchy's for the setup and handed back after it (the
+    /// caller's keys are not copied).
+    pub fn setup(&mut self, a: CsrRef<'_>, diag: &[f64], key: &mut Vec<u64>, dim: usize) {
         let dim = dim as u32;
         let omega = self.omega;
         let weights = |d: &[f64]| -> Vec<f64> {
@@ -538,8 +543,7 @@ impl Multigrid {
             l0.col.clear();
             l0.val.clear();
             l0.wdiag = weights(diag);
-            l0.key.clear();
-            l0.key.extend_from_slice(key);
+            std::mem::swap(&mut l0.key, key);
         }
         let mut n = diag.len();
         let mut first = true;
@@ -621,9 +625,15 @@ impl Multigrid {
         cholesky(&mut self.chol, nc);
         self.nc = nc;
         self.work.resize(levels.len(), Work::default());
-        for (w, lv) in self.work.iter_mut().zip(&levels) {
+        for (l, (w, lv)) in self.work.iter_mut().zip(&levels).enumerate() {
             let m = lv.wdiag.len();
-            for v in [&mut w.b, &mut w.x, &mut w.t] {
+            w.t.clear();
+            w.t.resize(m, 0.0);
+            // The fine level's cycle works on the caller's r and z (and
+            // its t): its b, x and K-cycle vectors would go unused (31 MB
+            // at 1e6 particles in 3D).
+            let m = if l == 0 { 0 } else { m };
+            for v in [&mut w.b, &mut w.x] {
                 v.clear();
                 v.resize(m, 0.0);
             }
@@ -633,6 +643,8 @@ impl Multigrid {
                 v.resize(mk, 0.0);
             }
         }
+        // The fine keys go back to the caller.
+        std::mem::swap(&mut levels[0].key, key);
         self.levels = levels;
     }
 

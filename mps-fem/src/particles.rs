@@ -99,22 +99,75 @@ impl<const D: usize> Particles<D> {
 
     /// Reorders every array so that new index k holds old particle `order[k]`.
     pub fn permute(&mut self, order: &[u32]) {
+        self.permute_with(order, &mut Vec::new());
+    }
+
+    /// [`Particles::permute`], the positions and velocities through
+    /// `spare` (left holding the old velocities): a step's search reuses
+    /// its scratch vectors instead of a new array of each (23 MB at 1e6
+    /// particles in 3D, the search's transient peak).
+    pub fn permute_with(&mut self, order: &[u32], spare: &mut Vec<Vector<D>>) {
         use rayon::prelude::*;
+        fn gather<T: Copy + Send + Sync>(v: &[T], order: &[u32], out: &mut Vec<T>) {
+            out.clear();
+            out.par_extend(order.par_iter().with_min_len(4096).map(|&o| v[o as usize]));
+        }
         fn apply<T: Copy + Send + Sync>(v: &mut Vec<T>, order: &[u32]) {
-            let new: Vec<T> = order
-                .par_iter()
-                .with_min_len(4096)
-                .map(|&o| v[o as usize])
-                .collect();
+            let mut new = Vec::with_capacity(order.len());
+            gather(v, order, &mut new);
             *v = new;
         }
         apply(&mut self.id, order);
         apply(&mut self.kind, order);
-        apply(&mut self.pos, order);
-        apply(&mut self.vel, order);
+        for v in [&mut self.pos, &mut self.vel] {
+            gather(v, order, spare);
+            std::mem::swap(v, spare);
+        }
         apply(&mut self.pressure, order);
         apply(&mut self.free_surface, order);
         apply(&mut self.wall_ref, order);
         apply(&mut self.body, order);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Through a spare buffer of any contents, every array is reordered as
+    /// `order` says, and the spare keeps its allocation for the next call.
+    #[test]
+    fn permuting_through_a_spare_reorders_every_array() {
+        let mut p = Particles::<2>::default();
+        for k in 0..5 {
+            let x = k as f64;
+            p.push(
+                Kind::Fluid,
+                Vector::<2>::new(x, -x),
+                Vector::<2>::new(10.0 * x, 0.5),
+            );
+            p.pressure[k] = 100.0 * x;
+            p.wall_ref[k] = k as u32 + 7;
+        }
+        p.kind[3] = Kind::Wall;
+        p.free_surface[1] = true;
+        let order = [4u32, 1, 3, 0, 2];
+        let mut plain = p.clone();
+        plain.permute(&order);
+        let mut spare = vec![Vector::<2>::repeat(9.0); 2];
+        p.permute_with(&order, &mut spare);
+        for (k, &o) in order.iter().enumerate() {
+            let x = o as f64;
+            assert_eq!(p.id[k], o);
+            assert_eq!(p.pos[k], Vector::<2>::new(x, -x));
+            assert_eq!(p.vel[k], Vector::<2>::new(10.0 * x, 0.5));
+            assert_eq!(p.pressure[k], 100.0 * x);
+            assert_eq!(p.wall_ref[k], o + 7);
+            assert_eq!(p.free_surface[k], o == 1);
+            assert_eq!(p.kind[k] == Kind::Wall, o == 3);
+        }
+        assert_eq!((p.pos.clone(), p.vel.clone()), (plain.pos, plain.vel));
+        assert_eq!(p.id, plain.id);
+        assert!(spare.capacity() >= order.len());
     }
 }

@@ -812,7 +812,7 @@ impl Ppe {
         }
         let upper = self.upper_reach();
         let a = own_block(&self.row_start, &self.col, &self.val, &self.block, upper);
-        self.mg.setup(a, &self.diag, &self.key, self.dim.max(1));
+        self.mg.setup(a, &self.diag, &mut self.key, self.dim.max(1));
         let two_level = self.coarse.size > 0.0 && ranks.size() > 1;
         if two_level {
             self.coarse_setup(ranks);
