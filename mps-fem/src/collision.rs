@@ -8,18 +8,19 @@
 //! sweep), so the result is independent of order and thread count, and
 //! fluid-fluid pairs conserve momentum exactly.
 
+use crate::neighbours::Within;
 use crate::particles::Kind;
 use crate::vector::Vector;
 use rayon::prelude::*;
 
 /// Velocity corrections for the fluid particles; returns how many particles
-/// collided. `pos` and `vel` are the predicted r* and u*; `neighbours(i)`
-/// holds at least the particles within `distance` of i.
-pub fn corrections<'a, const D: usize>(
+/// collided. `pos` and `vel` are the predicted r* and u*; `neighbours`
+/// holds at least the particles within `distance` of each.
+pub fn corrections<const D: usize>(
     pos: &[Vector<D>],
     vel: &[Vector<D>],
     kind: &[Kind],
-    neighbours: impl Fn(usize) -> &'a [u32] + Sync,
+    neighbours: Within,
     distance: f64,
     coefficient: f64,
     out: &mut Vec<Vector<D>>,
@@ -34,12 +35,11 @@ pub fn corrections<'a, const D: usize>(
             if kind[i] != Kind::Fluid {
                 return 0usize;
             }
-            for &j in neighbours(i) {
-                let j = j as usize;
+            neighbours.for_each(i, |j| {
                 let d = pos[j] - pos[i];
                 let r2 = d.norm_squared();
                 if r2 >= d2 || r2 == 0.0 {
-                    continue;
+                    return;
                 }
                 let n = d / r2.sqrt();
                 let approach = (vel[i] - vel[j]).dot(&n);
@@ -47,7 +47,7 @@ pub fn corrections<'a, const D: usize>(
                     let share = if kind[j] == Kind::Fluid { 0.5 } else { 1.0 };
                     *du -= n * ((1.0 + coefficient) * share * approach);
                 }
-            }
+            });
             usize::from(*du != Vector::<D>::zeros())
         })
         .sum()
@@ -70,7 +70,15 @@ mod tests {
         let mut du = Vec::new();
         let eps = 0.5;
         assert_eq!(
-            corrections(&pos, &vel, &kind, |i| nl.of(i), 0.008, eps, &mut du),
+            corrections(
+                &pos,
+                &vel,
+                &kind,
+                nl.within(f64::INFINITY),
+                0.008,
+                eps,
+                &mut du
+            ),
             2
         );
         let u: Vec<_> = (0..2).map(|i| vel[i] + du[i]).collect();
@@ -82,7 +90,15 @@ mod tests {
         // Separating particles do not collide.
         let away = vec![vel[1], vel[0]];
         assert_eq!(
-            corrections(&pos, &away, &kind, |i| nl.of(i), 0.008, eps, &mut du),
+            corrections(
+                &pos,
+                &away,
+                &kind,
+                nl.within(f64::INFINITY),
+                0.008,
+                eps,
+                &mut du
+            ),
             0
         );
     }

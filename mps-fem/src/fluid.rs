@@ -151,12 +151,11 @@ fn min_pressure<const D: usize>(
 ) -> f64 {
     let re = ops.re;
     let mut m = p[i];
-    for &j in ops.within_re(i, nl) {
-        let j = j as usize;
+    ops.for_each_within_re(i, nl, |j| {
         if (pos[j] - pos[i]).norm_squared() < re * re {
             m = m.min(p[j]);
         }
-    }
+    });
     m
 }
 
@@ -414,12 +413,11 @@ impl<const D: usize> Fluid<D> {
             let (pos, at) = (&p.pos, &self.search_pos);
             let moved = reduce::max(p.len(), |i| (pos[i] - at[i]).norm());
             let reach = prm.collision_distance * prm.l0 + 2.0 * moved;
-            let nl = &self.nl;
             collision::corrections(
                 &p.pos,
                 &p.vel,
                 &p.kind,
-                |i| nl.within(i, reach),
+                self.nl.within(reach),
                 prm.collision_distance * prm.l0,
                 prm.collision_coefficient,
                 &mut self.scratch,

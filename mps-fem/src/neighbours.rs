@@ -4,12 +4,13 @@
 //! and a one-cell pad on every side, so a particle's 3^D stencil never leaves
 //! the grid. Particles are counting-sorted by cell; the caller permutes its
 //! arrays into that order so that neighbours lie close in memory. The search
-//! then builds one full neighbour list (CSR) at the largest radius (the
+//! then builds one full neighbour list at the largest radius (the
 //! Laplacian's), each particle's neighbours within the smaller density
 //! radius first, so the operators at that radius (Eqs. 4, 5, 9, 11, the
 //! collisions) visit a quarter of the pairs in 2D; every operator still
-//! filters by its own radius. A later MPI build owns a set of
-//! cells plus a halo of this same grid.
+//! filters by its own radius. A neighbour is stored as its offset in its
+//! stencil row's run of the sorted order (one byte), not as an index.
+//! A later MPI build owns a set of cells plus a halo of this same grid.
 
 use crate::vector::Vector;
 use rayon::prelude::*;
@@ -180,22 +181,75 @@ impl<const D: usize> Grid<D> {
 /// stored in its own vector.
 const CHUNK: usize = 1024;
 
-/// Full neighbour lists, stored per chunk of [`CHUNK`] particles: the
-/// particles `j != i` within the radius of particle i, the first `near[i]`
-/// of them within the near radius, each part in grid order. Each chunk's
-/// task writes its lists into a scratch buffer and copies them into the
-/// chunk's own vector, which keeps its capacity from step to step: the
-/// lists are never held twice (one contiguous list joined from per-task
-/// pieces was, at the peak of every search).
+/// The most rows a stencil has (3^(D-1), D <= 3).
+const MAX_ROWS: usize = 9;
+
+/// An unsigned integer that stores a neighbour's offset in its stencil row's
+/// run, and a row's neighbour count.
+pub trait Offset: Copy + Default + Send + Sync + 'static {
+    const MAX: usize;
+    fn from_usize(v: usize) -> Self;
+    fn to_usize(self) -> usize;
+}
+
+macro_rules! offset {
+    ($($t:ty),*) => {$(
+        impl Offset for $t {
+            const MAX: usize = <$t>::MAX as usize;
+            #[inline(always)]
+            fn from_usize(v: usize) -> Self {
+                v as $t
+            }
+            #[inline(always)]
+            fn to_usize(self) -> usize {
+                self as usize
+            }
+        }
+    )*};
+}
+offset!(u8, u16, u32);
+
+/// The lists' records, in the narrowest integer that holds every stencil
+/// row's run (one byte while no three cells along axis 0 hold more than
+/// 255 particles: always, short of a collapse).
+#[derive(Clone, Debug)]
+enum Records {
+    U8(Vec<Vec<u8>>),
+    U16(Vec<Vec<u16>>),
+    U32(Vec<Vec<u32>>),
+}
+
+impl Default for Records {
+    fn default() -> Self {
+        Records::U8(Vec::new())
+    }
+}
+
+/// Full neighbour lists: the particles `j != i` within the radius of
+/// particle i, those within the near radius first, each part in grid
+/// order. Particle i's neighbours lie in the runs of its stencil's rows
+/// (three cells along axis 0 are one run of the sorted order), so its
+/// record holds, per part and row, a count, then each neighbour's offset
+/// in its row's run: one byte a pair instead of four (3D, 1e6 particles:
+/// 88 M pairs, 360 MB as `u32` indices). The records are stored per chunk
+/// of [`CHUNK`] particles; each chunk's task builds them in a scratch
+/// buffer and copies them into the chunk's own vector, which keeps its
+/// capacity from step to step.
 #[derive(Clone, Debug, Default)]
 pub struct NeighbourList {
-    /// Per chunk c, its particles' lists back to back.
-    chunks: Vec<Vec<u32>>,
-    /// Particle i's list is `chunks[c][start[i + c]..start[i + c + 1]]`,
-    /// c = i / CHUNK: each chunk's offsets end with its length.
+    records: Records,
+    /// Particle i's record is `records[c][start[i + c]..start[i + c + 1]]`,
+    /// c = i / CHUNK: each chunk's offsets end with its length. An empty
+    /// record: no neighbours (a particle not wanted).
     start: Vec<u32>,
-    near: Vec<u32>,
-    /// The radius of the near prefix (the build's radius if none was given).
+    /// Each particle's cell at the build.
+    cell: Vec<u32>,
+    /// The grid's cell starts, stencil rows and (unsorted grids) order at
+    /// the build: they turn a row and an offset into a particle.
+    cell_start: Vec<u32>,
+    stencil: Vec<isize>,
+    order: Vec<u32>,
+    /// The radius of the near part (the build's radius if none was given).
     pub near_radius: f64,
 }
 
@@ -229,17 +283,61 @@ impl NeighbourList {
     ) {
         debug_assert!(radius <= grid.cell_size() * (1.0 + 1e-12));
         debug_assert!(near_radius <= radius);
+        assert!(grid.stencil.len() <= MAX_ROWS);
+        self.near_radius = near_radius;
+        self.cell_start.clone_from(&grid.cell_start);
+        self.stencil.clone_from(&grid.stencil);
+        self.order.clear();
+        if !grid.sorted {
+            self.order.extend_from_slice(&grid.order);
+        }
+        // The longest run of three cells along axis 0.
+        let longest = grid
+            .cell_start
+            .windows(4)
+            .map(|w| (w[3] - w[0]) as usize)
+            .max()
+            .unwrap_or(0);
+        // Keep the chunks' vectors (their capacity) while the width holds.
+        let mut records = std::mem::take(&mut self.records);
+        let width = match longest {
+            0..=0xff => 1,
+            0x100..=0xffff => 2,
+            _ => 4,
+        };
+        match (&records, width) {
+            (Records::U8(_), 1) | (Records::U16(_), 2) | (Records::U32(_), 4) => {}
+            (_, 1) => records = Records::U8(Vec::new()),
+            (_, 2) => records = Records::U16(Vec::new()),
+            _ => records = Records::U32(Vec::new()),
+        }
+        match &mut records {
+            Records::U8(c) => self.fill(c, grid, pos, radius, &wanted),
+            Records::U16(c) => self.fill(c, grid, pos, radius, &wanted),
+            Records::U32(c) => self.fill(c, grid, pos, radius, &wanted),
+        }
+        self.records = records;
+    }
+
+    fn fill<O: Offset, const D: usize>(
+        &mut self,
+        chunks: &mut Vec<Vec<O>>,
+        grid: &Grid<D>,
+        pos: &[Vector<D>],
+        radius: f64,
+        wanted: &(impl Fn(usize) -> bool + Sync),
+    ) {
         let r2max = radius * radius;
-        let r2near = near_radius * near_radius;
+        let r2near = self.near_radius * self.near_radius;
         let n = pos.len();
         let nchunks = n.div_ceil(CHUNK);
-        self.near_radius = near_radius;
-        self.chunks.truncate(nchunks);
-        self.chunks.resize_with(nchunks, Vec::new);
+        let rows = grid.stencil.len();
+        chunks.truncate(nchunks);
+        chunks.resize_with(nchunks, Vec::new);
         self.start.resize(n + nchunks, 0);
-        self.near.resize(n, 0);
+        self.cell.resize(n, 0);
         // The chunks' pieces of `start` (CHUNK + 1 each, the last shorter)
-        // and `near`.
+        // and `cell`.
         let mut starts: Vec<&mut [u32]> = Vec::with_capacity(nchunks);
         let mut rest = self.start.as_mut_slice();
         for c in 0..nchunks {
@@ -248,32 +346,53 @@ impl NeighbourList {
             starts.push(a);
             rest = b;
         }
-        self.chunks
+        chunks
             .par_iter_mut()
             .zip(starts)
-            .zip(self.near.par_chunks_mut(CHUNK))
+            .zip(self.cell.par_chunks_mut(CHUNK))
             .enumerate()
             .for_each_init(
                 || (Vec::new(), Vec::new()),
-                |(list, far), (c, ((dst, start), nears))| {
+                |(list, far): &mut (Vec<O>, Vec<O>), (c, ((dst, start), cells))| {
                     list.clear();
                     for (o, i) in (c * CHUNK..((c + 1) * CHUNK).min(n)).enumerate() {
                         start[o] = list.len() as u32;
-                        let before = list.len();
-                        if wanted(i) {
-                            let pi = pos[i];
-                            grid.for_each_candidate(&pi, |j| {
+                        if !wanted(i) {
+                            continue;
+                        }
+                        let pi = pos[i];
+                        let Some(cell) = grid.cell_of(&pi) else {
+                            continue;
+                        };
+                        cells[o] = cell as u32;
+                        let counts = list.len();
+                        list.resize(counts + 2 * rows, O::default());
+                        far.clear();
+                        for (q, s) in grid.stencil.iter().enumerate() {
+                            let cc = (cell as isize + s) as usize;
+                            let (a, b) = (grid.cell_start[cc - 1], grid.cell_start[cc + 2]);
+                            let (mut nn, mut nf) = (0usize, 0usize);
+                            for k in a..b {
+                                let j = if grid.sorted {
+                                    k as usize
+                                } else {
+                                    grid.order[k as usize] as usize
+                                };
                                 let r2 = (pos[j] - pi).norm_squared();
                                 if j != i && r2 < r2max {
+                                    let off = O::from_usize((k - a) as usize);
                                     if r2 < r2near {
-                                        list.push(j as u32);
+                                        list.push(off);
+                                        nn += 1;
                                     } else {
-                                        far.push(j as u32);
+                                        far.push(off);
+                                        nf += 1;
                                     }
                                 }
-                            });
+                            }
+                            list[counts + q] = O::from_usize(nn);
+                            list[counts + rows + q] = O::from_usize(nf);
                         }
-                        nears[o] = (list.len() - before) as u32;
                         list.append(far);
                     }
                     *start.last_mut().expect("a chunk's end") = list.len() as u32;
@@ -288,37 +407,123 @@ impl NeighbourList {
             );
     }
 
-    /// Every neighbour of i (within the build's radius).
+    /// Calls `f(j)` for the neighbours of i: the near part, then (`all`)
+    /// the far part.
     #[inline(always)]
-    pub fn of(&self, i: usize) -> &[u32] {
-        let c = i / CHUNK;
-        let (s, e) = (self.start[i + c] as usize, self.start[i + c + 1] as usize);
-        &self.chunks[c][s..e]
-    }
-
-    /// The neighbours of i within [`NeighbourList::near_radius`] (at the
-    /// positions of the build).
-    #[inline(always)]
-    pub fn near(&self, i: usize) -> &[u32] {
-        let c = i / CHUNK;
-        let s = self.start[i + c] as usize;
-        &self.chunks[c][s..s + self.near[i] as usize]
-    }
-
-    /// The part of i's list to visit for pairs within `reach` at the
-    /// positions of the build: the near prefix where it covers `reach`.
-    #[inline(always)]
-    pub fn within(&self, i: usize, reach: f64) -> &[u32] {
-        if reach <= self.near_radius {
-            self.near(i)
-        } else {
-            self.of(i)
+    fn walk(&self, i: usize, all: bool, f: impl FnMut(usize)) {
+        match &self.records {
+            Records::U8(c) => self.walk_in(c, i, all, f),
+            Records::U16(c) => self.walk_in(c, i, all, f),
+            Records::U32(c) => self.walk_in(c, i, all, f),
         }
     }
 
+    #[inline(always)]
+    fn walk_in<O: Offset>(&self, chunks: &[Vec<O>], i: usize, all: bool, mut f: impl FnMut(usize)) {
+        let c = i / CHUNK;
+        let (s, e) = (self.start[i + c] as usize, self.start[i + c + 1] as usize);
+        if s == e {
+            return;
+        }
+        let rows = self.stencil.len();
+        let (counts, mut rest) = chunks[c][s..e].split_at(2 * rows);
+        let cell = self.cell[i] as isize;
+        let mut lo = [0usize; MAX_ROWS];
+        for (l, st) in lo.iter_mut().zip(&self.stencil) {
+            *l = self.cell_start[(cell + st - 1) as usize] as usize;
+        }
+        let parts = if all { 2 } else { 1 };
+        for part in counts.chunks_exact(rows).take(parts) {
+            for (&count, &base) in part.iter().zip(&lo) {
+                let (row, tail) = rest.split_at(count.to_usize());
+                rest = tail;
+                if self.order.is_empty() {
+                    for &o in row {
+                        f(base + o.to_usize());
+                    }
+                } else {
+                    for &o in row {
+                        f(self.order[base + o.to_usize()] as usize);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Calls `f(j)` for every neighbour j of i (within the build's radius),
+    /// the near part first.
+    #[inline(always)]
+    pub fn for_each(&self, i: usize, f: impl FnMut(usize)) {
+        self.walk(i, true, f);
+    }
+
+    /// Calls `f(j)` for the neighbours of i within
+    /// [`NeighbourList::near_radius`] (at the positions of the build).
+    #[inline(always)]
+    pub fn for_each_near(&self, i: usize, f: impl FnMut(usize)) {
+        self.walk(i, false, f);
+    }
+
+    /// Calls `f(j)` for the part of i's list to visit for pairs within
+    /// `reach` at the positions of the build: the near part where it covers
+    /// `reach`, else the whole list.
+    #[inline(always)]
+    pub fn for_each_within(&self, i: usize, reach: f64, f: impl FnMut(usize)) {
+        self.within(reach).for_each(i, f);
+    }
+
+    /// The part of every list that holds the pairs within `reach` (at the
+    /// positions of the build).
+    #[inline(always)]
+    pub fn within(&self, reach: f64) -> Within<'_> {
+        Within {
+            list: self,
+            all: reach > self.near_radius,
+        }
+    }
+
+    /// Every neighbour of i, in the order [`NeighbourList::for_each`]
+    /// visits them (allocates: for tests and diagnostics).
+    pub fn of(&self, i: usize) -> Vec<u32> {
+        let mut v = Vec::new();
+        self.for_each(i, |j| v.push(j as u32));
+        v
+    }
+
+    /// The neighbours of i within the near radius (allocates).
+    pub fn near(&self, i: usize) -> Vec<u32> {
+        let mut v = Vec::new();
+        self.for_each_near(i, |j| v.push(j as u32));
+        v
+    }
+
     pub fn bytes(&self) -> usize {
-        let lists: usize = self.chunks.iter().map(Vec::capacity).sum();
-        4 * (self.start.capacity() + lists + self.near.capacity())
+        let records = match &self.records {
+            Records::U8(c) => c.iter().map(Vec::capacity).sum::<usize>(),
+            Records::U16(c) => 2 * c.iter().map(Vec::capacity).sum::<usize>(),
+            Records::U32(c) => 4 * c.iter().map(Vec::capacity).sum::<usize>(),
+        };
+        records
+            + 4 * (self.start.capacity()
+                + self.cell.capacity()
+                + self.cell_start.capacity()
+                + self.order.capacity())
+            + 8 * self.stencil.capacity()
+    }
+}
+
+/// The part of each list that [`NeighbourList::within`] chose.
+#[derive(Clone, Copy, Debug)]
+pub struct Within<'a> {
+    list: &'a NeighbourList,
+    all: bool,
+}
+
+impl Within<'_> {
+    /// Calls `f(j)` for the neighbours j of i in this part.
+    #[inline(always)]
+    pub fn for_each(&self, i: usize, f: impl FnMut(usize)) {
+        self.list.walk(i, self.all, f);
     }
 }
 
@@ -337,26 +542,59 @@ mod tests {
         }
     }
 
-    #[test]
-    fn lists_match_brute_force_in_2d_and_3d() {
-        fn check<const D: usize>() {
-            let mut rnd = uniform(12345);
-            let pos: Vec<Vector<D>> = (0..800)
-                .map(|_| Vector::<D>::from_fn(|_, _| rnd()))
-                .collect();
-            let r = 0.13;
-            let mut g = Grid::new(Vector::<D>::zeros(), Vector::<D>::repeat(1.0), r);
-            g.build(&pos).unwrap();
-            let mut nl = NeighbourList::default();
+    /// The lists against a brute-force search of `pos`, with the grid
+    /// used as an indirection and with the points permuted into its order.
+    fn check_against_brute_force<const D: usize>(pos: Vec<Vector<D>>, r: f64, width: usize) {
+        let mut g = Grid::new(Vector::<D>::zeros(), Vector::<D>::repeat(1.0), r);
+        g.build(&pos).unwrap();
+        let sorted: Vec<Vector<D>> = g.order.iter().map(|&k| pos[k as usize]).collect();
+        let mut nl = NeighbourList::default();
+        for (pos, permuted) in [(pos.clone(), false), (sorted, true)] {
+            if permuted {
+                g.build(&pos).unwrap();
+                g.assume_sorted();
+            }
             nl.build(&g, &pos, r);
+            let stored = match &nl.records {
+                Records::U8(_) => 1,
+                Records::U16(_) => 2,
+                Records::U32(_) => 4,
+            };
+            assert_eq!(stored, width, "bytes an offset");
             for i in 0..pos.len() {
-                let mut mine: Vec<u32> = nl.of(i).to_vec();
+                let mut mine: Vec<u32> = nl.of(i);
                 mine.sort();
                 let brute: Vec<u32> = (0..pos.len() as u32)
                     .filter(|&j| j as usize != i && (pos[j as usize] - pos[i]).norm() < r)
                     .collect();
-                assert_eq!(mine, brute, "particle {i}");
+                assert_eq!(mine, brute, "particle {i}, permuted {permuted}");
             }
+        }
+    }
+
+    #[test]
+    fn lists_match_brute_force_in_2d_and_3d() {
+        fn check<const D: usize>() {
+            let mut rnd = uniform(12345);
+            let pos = (0..800).map(|_| Vector::<D>::from_fn(|_, _| rnd()));
+            check_against_brute_force::<D>(pos.collect(), 0.13, 1);
+        }
+        check::<2>();
+        check::<3>();
+    }
+
+    /// More than 255 particles in three cells along axis 0 (a collapse):
+    /// the offsets widen to two bytes and the lists stay exact.
+    #[test]
+    fn crowded_cells_widen_the_offsets() {
+        fn check<const D: usize>() {
+            let mut rnd = uniform(4242);
+            let pos = (0..1500).map(|k| {
+                // A third of the points in one corner cell.
+                let s = if k % 3 == 0 { 0.1 } else { 1.0 };
+                Vector::<D>::from_fn(|_, _| s * rnd())
+            });
+            check_against_brute_force::<D>(pos.collect(), 0.13, 2);
         }
         check::<2>();
         check::<3>();
@@ -382,8 +620,13 @@ mod tests {
             let mut expect = full.of(i).to_vec();
             expect.sort();
             assert_eq!(all, expect, "particle {i}");
-            assert_eq!(nl.within(i, near).len(), nl.near(i).len());
-            assert_eq!(nl.within(i, 1.5 * near).len(), all.len());
+            let count = |reach: f64| {
+                let mut k = 0;
+                nl.for_each_within(i, reach, |_| k += 1);
+                k
+            };
+            assert_eq!(count(near), nl.near(i).len());
+            assert_eq!(count(1.5 * near), all.len());
         }
     }
 

@@ -3,7 +3,7 @@
 //! vector (Eq. 11), evaluated for one particle over its neighbour list.
 //! The list may be longer than an operator's radius: each filters by its own,
 //! and those at the density radius visit only the list's near prefix when
-//! it covers that radius ([`NeighbourList::near`]).
+//! it covers that radius ([`NeighbourList::for_each_near`]).
 
 use crate::kernel::{weight, LatticeConstants};
 use crate::neighbours::NeighbourList;
@@ -20,11 +20,11 @@ pub struct Operators {
 }
 
 impl Operators {
-    /// The neighbours of i to visit at the density radius `re`: the list's
-    /// near prefix where it covers `re`, else the whole list.
+    /// Calls `f(j)` for the neighbours of i to visit at the density radius
+    /// `re`: the list's near part where it covers `re`, else the whole list.
     #[inline(always)]
-    pub fn within_re<'a>(&self, i: usize, nl: &'a NeighbourList) -> &'a [u32] {
-        nl.within(i, self.re)
+    pub fn for_each_within_re(&self, i: usize, nl: &NeighbourList, f: impl FnMut(usize)) {
+        nl.for_each_within(i, self.re, f)
     }
 
     pub fn new(dim: usize, l0: f64, re: f64, re_lap: f64) -> Self {
@@ -46,12 +46,11 @@ impl Operators {
     ) -> f64 {
         let pi = pos[i];
         let mut n = 0.0;
-        for &j in self.within_re(i, nl) {
-            let j = j as usize;
+        self.for_each_within_re(i, nl, |j| {
             if take(j) {
                 n += weight((pos[j] - pi).norm(), self.re);
             }
-        }
+        });
         n
     }
 
@@ -68,8 +67,7 @@ impl Operators {
     ) -> Vector<D> {
         let pi = pos[i];
         let mut g = Vector::<D>::zeros();
-        for &j in self.within_re(i, nl) {
-            let j = j as usize;
+        self.for_each_within_re(i, nl, |j| {
             let d = pos[j] - pi;
             let r2 = d.norm_squared();
             if r2 < self.re * self.re {
@@ -77,7 +75,7 @@ impl Operators {
                     g += d * ((phi_j + phi_i) * weight(r2.sqrt(), self.re) / r2);
                 }
             }
-        }
+        });
         g * (D as f64 / self.lattice.n0)
     }
 
@@ -93,14 +91,13 @@ impl Operators {
         let pi = pos[i];
         let ui = u[i];
         let mut s = 0.0;
-        for &j in self.within_re(i, nl) {
-            let j = j as usize;
+        self.for_each_within_re(i, nl, |j| {
             let d = pos[j] - pi;
             let r2 = d.norm_squared();
             if r2 < self.re * self.re {
                 s += (u[j] - ui).dot(&d) * weight(r2.sqrt(), self.re) / r2;
             }
-        }
+        });
         s * D as f64 / self.lattice.n0
     }
 
@@ -117,11 +114,10 @@ impl Operators {
         let pi = pos[i];
         let ui = u[i];
         let mut s = Vector::<D>::zeros();
-        for &j in nl.of(i) {
-            let j = j as usize;
+        nl.for_each(i, |j| {
             let w = weight((pos[j] - pi).norm(), self.re_lap);
             s += (u[j] - ui) * w;
-        }
+        });
         s * self.laplacian_factor(D)
     }
 
@@ -136,10 +132,9 @@ impl Operators {
     ) -> f64 {
         let pi = pos[i];
         let mut s = 0.0;
-        for &j in nl.of(i) {
-            let j = j as usize;
+        nl.for_each(i, |j| {
             s += (phi[j] - phi[i]) * weight((pos[j] - pi).norm(), self.re_lap);
-        }
+        });
         s * self.laplacian_factor(D)
     }
 
@@ -159,13 +154,13 @@ impl Operators {
     ) -> Vector<D> {
         let pi = pos[i];
         let mut f = Vector::<D>::zeros();
-        for &j in self.within_re(i, nl) {
-            let d = pos[j as usize] - pi;
+        self.for_each_within_re(i, nl, |j| {
+            let d = pos[j] - pi;
             let r = d.norm();
             if r < self.re {
                 f += d * (weight(r, self.re) / r);
             }
-        }
+        });
         f * (D as f64 / self.lattice.n0)
     }
 }
@@ -233,7 +228,7 @@ mod tests {
     fn lambda_matches_direct_sum_around_a_point() {
         let (pos, nl, ops, mid) = setup::<2>(13, 0.0, 4.0);
         let (mut num, mut den) = (0.0, 0.0);
-        for &j in nl.of(mid) {
+        for j in nl.of(mid) {
             let r = (pos[j as usize] - pos[mid]).norm();
             let w = weight(r, ops.re_lap);
             num += w * r * r;

@@ -302,15 +302,15 @@ impl Ppe {
             .enumerate()
             .map(|(k, &i)| {
                 let (mut len, mut reach) = (1u32, 0u32);
-                for &j in nl.of(i as usize) {
-                    let u = unknown[j as usize];
+                nl.for_each(i as usize, |j| {
+                    let u = unknown[j];
                     if u != NOT_UNKNOWN && (!upper || u as usize > k) {
                         len += 1;
                         if u as usize > k && (u as usize) < m {
                             reach = reach.max(u - k as u32);
                         }
                     }
-                }
+                });
                 (len, reach)
             })
             .unzip();
@@ -358,11 +358,10 @@ impl Ppe {
             let mut rmin = f64::INFINITY;
             // Weight of every neighbour, dummies included, for the void term.
             let mut d_all = 0.0;
-            for &j in nl.of(i) {
-                let j = j as usize;
+            nl.for_each(i, |j| {
                 if !in_laplacian(j) {
                     d_all += weight((pos[j] - pi).norm(), re_lap);
-                    continue;
+                    return;
                 }
                 let r = (pos[j] - pi).norm();
                 d_all += weight(r, re_lap);
@@ -375,7 +374,7 @@ impl Ppe {
                     vals[slot] = -w as Entry;
                     slot += 1;
                 }
-            }
+            });
             // Unknown neighbours beyond re_lap were counted with w = 0.
             for s in slot..cols.len() {
                 cols[s] = k as u32;
