@@ -24,7 +24,20 @@ pub fn return_large_blocks() {
     // SAFETY: mallopt only sets an allocator parameter; it is called
     // before the worker threads start.
     unsafe {
-        libc::mallopt(libc::M_MMAP_THRESHOLD, 4 << 20);
+        libc::mallopt(libc::M_MMAP_THRESHOLD, LARGE_BLOCK as i32);
+    }
+}
+
+/// Bytes from which a block gets its own mapping ([`return_large_blocks`]):
+/// freeing one lowers the resident set, and taking it again costs page
+/// faults; smaller blocks are reused from the heap.
+pub const LARGE_BLOCK: usize = 4 << 20;
+
+/// Frees `v` if it is a large block (see [`LARGE_BLOCK`]): between uses it
+/// then costs no resident memory. Smaller vectors keep their capacity.
+pub fn release_large<T>(v: &mut Vec<T>) {
+    if v.capacity() * std::mem::size_of::<T>() >= LARGE_BLOCK {
+        *v = Vec::new();
     }
 }
 

@@ -22,6 +22,8 @@ use rayon::prelude::*;
 const CHUNK: usize = 4096;
 /// Coarse rows per parallel task in the Galerkin product.
 const GALERKIN_CHUNK: usize = 512;
+/// Chunks of coarse rows built at once (see [`chunk_rows`]).
+const GALERKIN_BATCH: usize = 32;
 /// Bits per axis in a Morton key.
 const KEY_BITS: u32 = 21;
 
@@ -125,6 +127,9 @@ pub struct Multigrid {
     /// Dense Cholesky factor (lower, row-major) of the coarsest operator.
     chol: Vec<f64>,
     nc: usize,
+    /// Unknowns and stored entries per level of the last setup (they
+    /// outlive [`Multigrid::release`]).
+    shape: Vec<(usize, usize)>,
 }
 
 impl Default for Multigrid {
@@ -140,6 +145,7 @@ impl Default for Multigrid {
             work: Vec::new(),
             chol: Vec::new(),
             nc: 0,
+            shape: Vec::new(),
         }
     }
 }
@@ -314,47 +320,69 @@ fn close_row(mark: &mut [u32], cols: &[u32], vals: &[f64], start: usize, ci: usi
 /// Coarse rows per chunk of [`GALERKIN_CHUNK`]: `row(ci, add)` adds row
 /// ci's terms by `add(cj, v)` (summed in f64 per column) and may return its
 /// diagonal (else the row's entry in column ci is); `round` maps the sums.
-fn chunk_rows<T: Send>(
+/// The chunks are built [`GALERKIN_BATCH`] at a time and appended to the
+/// CSR before the next batch starts: the chunks' pieces of the whole matrix
+/// are never held next to it (26 MB at the setup's peak, 1e6 particles in
+/// 3D).
+fn chunk_rows<T: Send + Copy>(
     nc: usize,
     row: impl Fn(usize, &mut dyn FnMut(usize, f64)) -> Option<f64> + Sync,
     round: impl Fn(f64) -> T + Sync,
-) -> Vec<Rows<T>> {
-    (0..nc.div_ceil(GALERKIN_CHUNK))
-        .into_par_iter()
-        .map_init(
-            || vec![u32::MAX; nc],
-            |mark, c| {
-                let rows = c * GALERKIN_CHUNK..((c + 1) * GALERKIN_CHUNK).min(nc);
-                let mut lens = Vec::with_capacity(rows.len());
-                let mut cols: Vec<u32> = Vec::new();
-                let mut vals: Vec<f64> = Vec::new();
-                let mut diag = Vec::with_capacity(rows.len());
-                for ci in rows {
-                    let start = cols.len();
-                    let given = row(ci, &mut |cj, v| {
-                        accumulate(mark, &mut cols, &mut vals, start, cj, v)
-                    });
-                    let d = close_row(mark, &cols, &vals, start, ci);
-                    lens.push((cols.len() - start) as u32);
-                    diag.push(given.unwrap_or(d));
-                }
-                // Rounded per chunk: the f64 sums are never all held at once.
-                (lens, cols, vals.iter().map(|&v| round(v)).collect(), diag)
-            },
-        )
-        .collect()
+) -> Rows<T> {
+    let nchunks = nc.div_ceil(GALERKIN_CHUNK);
+    let mut row_start = Vec::with_capacity(nc + 1);
+    row_start.push(0u32);
+    let (mut col, mut val) = (Vec::new(), Vec::new());
+    let mut diag = Vec::with_capacity(nc);
+    let mut acc = 0u32;
+    for batch in (0..nchunks).step_by(GALERKIN_BATCH) {
+        let parts: Vec<Rows<T>> = (batch..(batch + GALERKIN_BATCH).min(nchunks))
+            .into_par_iter()
+            .map_init(
+                || vec![u32::MAX; nc],
+                |mark, c| {
+                    let rows = c * GALERKIN_CHUNK..((c + 1) * GALERKIN_CHUNK).min(nc);
+                    let mut lens = Vec::with_capacity(rows.len());
+                    let mut cols: Vec<u32> = Vec::new();
+                    let mut vals: Vec<f64> = Vec::new();
+                    let mut diag = Vec::with_capacity(rows.len());
+                    for ci in rows {
+                        let start = cols.len();
+                        let given = row(ci, &mut |cj, v| {
+                            accumulate(mark, &mut cols, &mut vals, start, cj, v)
+                        });
+                        let d = close_row(mark, &cols, &vals, start, ci);
+                        lens.push((cols.len() - start) as u32);
+                        diag.push(given.unwrap_or(d));
+                    }
+                    // Rounded per chunk: the f64 sums are never all held at once.
+                    (lens, cols, vals.iter().map(|&v| round(v)).collect(), diag)
+                },
+            )
+            .collect();
+        for (lens, c, v, d) in parts {
+            for l in lens {
+                acc += l;
+                row_start.push(acc);
+            }
+            col.extend_from_slice(&c);
+            val.extend_from_slice(&v);
+            diag.extend_from_slice(&d);
+        }
+    }
+    (row_start, col, val, diag)
 }
 
 /// Rows of `P^T A P` over `a`'s stored entries, values mapped by `round`.
 /// With `off_diagonal` the fine diagonal entries are left out of the rows
 /// and their sum over each aggregate is the returned diagonal.
-fn coarse_rows<T: Send>(
+fn coarse_rows<T: Send + Copy>(
     a: CsrRef<'_>,
     lv: &Level,
     nc: usize,
     off_diagonal: bool,
     round: impl Fn(f64) -> T + Sync,
-) -> Vec<Rows<T>> {
+) -> Rows<T> {
     let n = a.rows();
     let row = |ci: usize, add: &mut dyn FnMut(usize, f64)| {
         let (ms, me) = (lv.mem_start[ci] as usize, lv.mem_start[ci + 1] as usize);
@@ -376,32 +404,11 @@ fn coarse_rows<T: Send>(
     chunk_rows(nc, row, round)
 }
 
-/// Joins per-chunk rows into one CSR.
-fn join<T: Copy>(parts: Vec<Rows<T>>, nc: usize) -> Rows<T> {
-    let nnz: usize = parts.iter().map(|p| p.1.len()).sum();
-    let mut row_start = Vec::with_capacity(nc + 1);
-    let mut col = Vec::with_capacity(nnz);
-    let mut val = Vec::with_capacity(nnz);
-    let mut diag = Vec::with_capacity(nc);
-    row_start.push(0u32);
-    let mut acc = 0u32;
-    for (lens, c, v, d) in parts {
-        for l in lens {
-            acc += l;
-            row_start.push(acc);
-        }
-        col.extend_from_slice(&c);
-        val.extend_from_slice(&v);
-        diag.extend_from_slice(&d);
-    }
-    (row_start, col, val, diag)
-}
-
 /// Galerkin product `P^T A P` for piecewise-constant P: the coarse CSR
 /// (every entry stored) and its diagonal.
 fn galerkin(a: CsrRef<'_>, lv: &Level, nc: usize) -> CsrParts {
     if a.upper.is_none() {
-        return join(coarse_rows(a, lv, nc, false, |v| v as Entry), nc);
+        return coarse_rows(a, lv, nc, false, |v| v as Entry);
     }
     // A = D + U + U^T (U the stored strict upper triangle), so with
     // G = P^T U P: P^T A P = P^T D P + G + G^T. G(ci, cj) + G(cj, ci) is
@@ -409,7 +416,7 @@ fn galerkin(a: CsrRef<'_>, lv: &Level, nc: usize) -> CsrParts {
     // G's sums are rounded to entries as the matrix's are (8 MB less
     // scratch at the setup's peak at 1e6 particles in 3D; both halves
     // round alike, so the coarse matrix stays exactly symmetric).
-    let g = join(coarse_rows(a, lv, nc, true, |v| v as Entry), nc);
+    let g = coarse_rows(a, lv, nc, true, |v| v as Entry);
     let (gs, gc, gv, dsum) = &g;
     // G^T by counting sort: for each column, the G rows holding it (in
     // order) and where their entries are.
@@ -441,10 +448,7 @@ fn galerkin(a: CsrRef<'_>, lv: &Level, nc: usize) -> CsrParts {
         add(ci, dsum[ci]);
         None
     };
-    let parts = chunk_rows(nc, row, |v| v as Entry);
-    // G and its transpose are done with before the rows are joined.
-    drop((g, tr, tq, ts));
-    join(parts, nc)
+    chunk_rows(nc, row, |v| v as Entry)
 }
 
 /// Adds the n x n sparse `a` into the row-major dense `out`.
@@ -506,17 +510,17 @@ fn cholesky_solve(l: &[f64], n: usize, b: &[f64], x: &mut [f64]) {
 impl Multigrid {
     /// Number of levels, the fine one included.
     pub fn levels(&self) -> usize {
-        self.levels.len()
+        self.shape.len()
     }
 
     /// Stored entries per coarse level (the fine one is the caller's).
     pub fn nonzeros(&self) -> Vec<usize> {
-        self.levels.iter().skip(1).map(|l| l.val.len()).collect()
+        self.shape.iter().skip(1).map(|s| s.1).collect()
     }
 
     /// Unknowns per level, finest first.
     pub fn sizes(&self) -> Vec<usize> {
-        self.levels.iter().map(|l| l.wdiag.len()).collect()
+        self.shape.iter().map(|s| s.0).collect()
     }
 
     /// Builds the hierarchy for the fine matrix `a` with diagonal `diag`,
@@ -624,6 +628,10 @@ impl Multigrid {
         }
         cholesky(&mut self.chol, nc);
         self.nc = nc;
+        self.shape = levels
+            .iter()
+            .map(|l| (l.wdiag.len(), l.val.len()))
+            .collect();
         self.work.resize(levels.len(), Work::default());
         for (l, (w, lv)) in self.work.iter_mut().zip(&levels).enumerate() {
             let m = lv.wdiag.len();
@@ -801,6 +809,20 @@ impl Multigrid {
     }
 
     /// Bytes held by the hierarchy.
+    /// Frees the hierarchy ([`Multigrid::setup`] rebuilds it) if its first
+    /// coarse matrix is a large block ([`crate::memory::LARGE_BLOCK`]).
+    pub fn release_large(&mut self) {
+        let large = self.levels.get(1).is_some_and(|l| {
+            l.val.capacity() * std::mem::size_of::<Entry>() >= crate::memory::LARGE_BLOCK
+        });
+        if large {
+            self.levels = Vec::new();
+            self.work = Vec::new();
+            self.chol = Vec::new();
+            self.nc = 0;
+        }
+    }
+
     pub fn bytes(&self) -> usize {
         let lv: usize = self
             .levels

@@ -186,8 +186,7 @@ const MAX_ROWS: usize = 9;
 
 /// An unsigned integer that stores a neighbour's offset in its stencil row's
 /// run, and a row's neighbour count.
-pub trait Offset: Copy + Default + Send + Sync + 'static {
-    const MAX: usize;
+trait Offset: Copy + Default + Send + Sync + 'static {
     fn from_usize(v: usize) -> Self;
     fn to_usize(self) -> usize;
 }
@@ -195,7 +194,6 @@ pub trait Offset: Copy + Default + Send + Sync + 'static {
 macro_rules! offset {
     ($($t:ty),*) => {$(
         impl Offset for $t {
-            const MAX: usize = <$t>::MAX as usize;
             #[inline(always)]
             fn from_usize(v: usize) -> Self {
                 v as $t
@@ -244,11 +242,15 @@ pub struct NeighbourList {
     start: Vec<u32>,
     /// Each particle's cell at the build.
     cell: Vec<u32>,
-    /// The grid's cell starts, stencil rows and (unsorted grids) order at
-    /// the build: they turn a row and an offset into a particle.
+    /// The grid's cell starts and stencil rows at the build: they turn a
+    /// row and an offset into a particle.
     cell_start: Vec<u32>,
     stencil: Vec<isize>,
-    order: Vec<u32>,
+    /// Rows a record counts: the stencil's, or one whose offsets are the
+    /// particles themselves (`absolute`: a grid not sorted, whose runs
+    /// are not runs of particles).
+    rows: usize,
+    absolute: bool,
     /// The radius of the near part (the build's radius if none was given).
     pub near_radius: f64,
 }
@@ -287,10 +289,8 @@ impl NeighbourList {
         self.near_radius = near_radius;
         self.cell_start.clone_from(&grid.cell_start);
         self.stencil.clone_from(&grid.stencil);
-        self.order.clear();
-        if !grid.sorted {
-            self.order.extend_from_slice(&grid.order);
-        }
+        self.absolute = !grid.sorted;
+        self.rows = if self.absolute { 1 } else { grid.stencil.len() };
         // The longest run of three cells along axis 0.
         let longest = grid
             .cell_start
@@ -301,6 +301,7 @@ impl NeighbourList {
         // Keep the chunks' vectors (their capacity) while the width holds.
         let mut records = std::mem::take(&mut self.records);
         let width = match longest {
+            _ if self.absolute => 4,
             0..=0xff => 1,
             0x100..=0xffff => 2,
             _ => 4,
@@ -331,7 +332,7 @@ impl NeighbourList {
         let r2near = self.near_radius * self.near_radius;
         let n = pos.len();
         let nchunks = n.div_ceil(CHUNK);
-        let rows = grid.stencil.len();
+        let (rows, absolute) = (self.rows, self.absolute);
         chunks.truncate(nchunks);
         chunks.resize_with(nchunks, Vec::new);
         self.start.resize(n + nchunks, 0);
@@ -368,30 +369,33 @@ impl NeighbourList {
                         let counts = list.len();
                         list.resize(counts + 2 * rows, O::default());
                         far.clear();
+                        let mut tally = [0usize; 2 * MAX_ROWS];
                         for (q, s) in grid.stencil.iter().enumerate() {
                             let cc = (cell as isize + s) as usize;
                             let (a, b) = (grid.cell_start[cc - 1], grid.cell_start[cc + 2]);
-                            let (mut nn, mut nf) = (0usize, 0usize);
+                            let q = if absolute { 0 } else { q };
                             for k in a..b {
-                                let j = if grid.sorted {
-                                    k as usize
-                                } else {
+                                let j = if absolute {
                                     grid.order[k as usize] as usize
+                                } else {
+                                    k as usize
                                 };
                                 let r2 = (pos[j] - pi).norm_squared();
                                 if j != i && r2 < r2max {
-                                    let off = O::from_usize((k - a) as usize);
+                                    let off =
+                                        O::from_usize(if absolute { j } else { (k - a) as usize });
                                     if r2 < r2near {
                                         list.push(off);
-                                        nn += 1;
+                                        tally[q] += 1;
                                     } else {
                                         far.push(off);
-                                        nf += 1;
+                                        tally[rows + q] += 1;
                                     }
                                 }
                             }
-                            list[counts + q] = O::from_usize(nn);
-                            list[counts + rows + q] = O::from_usize(nf);
+                        }
+                        for (slot, &t) in list[counts..counts + 2 * rows].iter_mut().zip(&tally) {
+                            *slot = O::from_usize(t);
                         }
                         list.append(far);
                     }
@@ -425,26 +429,22 @@ impl NeighbourList {
         if s == e {
             return;
         }
-        let rows = self.stencil.len();
+        let rows = self.rows;
         let (counts, mut rest) = chunks[c][s..e].split_at(2 * rows);
-        let cell = self.cell[i] as isize;
         let mut lo = [0usize; MAX_ROWS];
-        for (l, st) in lo.iter_mut().zip(&self.stencil) {
-            *l = self.cell_start[(cell + st - 1) as usize] as usize;
+        if !self.absolute {
+            let cell = self.cell[i] as isize;
+            for (l, st) in lo.iter_mut().zip(&self.stencil) {
+                *l = self.cell_start[(cell + st - 1) as usize] as usize;
+            }
         }
         let parts = if all { 2 } else { 1 };
         for part in counts.chunks_exact(rows).take(parts) {
             for (&count, &base) in part.iter().zip(&lo) {
                 let (row, tail) = rest.split_at(count.to_usize());
                 rest = tail;
-                if self.order.is_empty() {
-                    for &o in row {
-                        f(base + o.to_usize());
-                    }
-                } else {
-                    for &o in row {
-                        f(self.order[base + o.to_usize()] as usize);
-                    }
+                for &o in row {
+                    f(base + o.to_usize());
                 }
             }
         }
@@ -483,6 +483,16 @@ impl NeighbourList {
     }
 
     /// Every neighbour of i, in the order [`NeighbourList::for_each`]
+    /// visits them, decoded into `buf` (a hot loop then runs over a plain
+    /// slice, its sums kept in registers).
+    #[inline]
+    pub fn decode<'b>(&self, i: usize, buf: &'b mut Vec<u32>) -> &'b [u32] {
+        buf.clear();
+        self.for_each(i, |j| buf.push(j as u32));
+        buf
+    }
+
+    /// Every neighbour of i, in the order [`NeighbourList::for_each`]
     /// visits them (allocates: for tests and diagnostics).
     pub fn of(&self, i: usize) -> Vec<u32> {
         let mut v = Vec::new();
@@ -504,10 +514,7 @@ impl NeighbourList {
             Records::U32(c) => 4 * c.iter().map(Vec::capacity).sum::<usize>(),
         };
         records
-            + 4 * (self.start.capacity()
-                + self.cell.capacity()
-                + self.cell_start.capacity()
-                + self.order.capacity())
+            + 4 * (self.start.capacity() + self.cell.capacity() + self.cell_start.capacity())
             + 8 * self.stencil.capacity()
     }
 }
@@ -560,7 +567,8 @@ mod tests {
                 Records::U16(_) => 2,
                 Records::U32(_) => 4,
             };
-            assert_eq!(stored, width, "bytes an offset");
+            // A grid used as an indirection stores the particles themselves.
+            assert_eq!(stored, if permuted { width } else { 4 }, "bytes an offset");
             for i in 0..pos.len() {
                 let mut mine: Vec<u32> = nl.of(i);
                 mine.sort();

@@ -69,6 +69,19 @@ impl<const D: usize> Particles<D> {
         self.body.push(NO_BODY);
     }
 
+    /// Drops the spare capacity that pushing left (up to half of each
+    /// array; the step's scratch inherits one of them at the first search).
+    pub fn shrink_to_fit(&mut self) {
+        self.id.shrink_to_fit();
+        self.kind.shrink_to_fit();
+        self.pos.shrink_to_fit();
+        self.vel.shrink_to_fit();
+        self.pressure.shrink_to_fit();
+        self.free_surface.shrink_to_fit();
+        self.wall_ref.shrink_to_fit();
+        self.body.shrink_to_fit();
+    }
+
     /// Keeps the particles with `keep[index]`, renumbering ids to the new
     /// indices (ids must equal indices, as right after building a scene);
     /// dummies whose wall particle goes lose their reference.

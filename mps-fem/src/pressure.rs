@@ -300,17 +300,17 @@ impl Ppe {
         let (lens, reaches): (Vec<u32>, Vec<u32>) = particle
             .par_iter()
             .enumerate()
-            .map(|(k, &i)| {
+            .map_init(Vec::new, |buf, (k, &i)| {
                 let (mut len, mut reach) = (1u32, 0u32);
-                nl.for_each(i as usize, |j| {
-                    let u = unknown[j];
+                for &j in nl.decode(i as usize, buf) {
+                    let u = unknown[j as usize];
                     if u != NOT_UNKNOWN && (!upper || u as usize > k) {
                         len += 1;
                         if u as usize > k && (u as usize) < m {
                             reach = reach.max(u - k as u32);
                         }
                     }
-                });
+                }
                 (len, reach)
             })
             .unzip();
@@ -350,7 +350,12 @@ impl Ppe {
             }
         }
         let void_n0 = self.void_n0;
-        let fill = |k: usize, cols: &mut [u32], vals: &mut [Entry], diag: &mut f64| -> f64 {
+        let fill = |k: usize,
+                    cols: &mut [u32],
+                    vals: &mut [Entry],
+                    diag: &mut f64,
+                    buf: &mut Vec<u32>|
+         -> f64 {
             let i = particle[k] as usize;
             let pi = pos[i];
             let mut d = 0.0;
@@ -358,10 +363,11 @@ impl Ppe {
             let mut rmin = f64::INFINITY;
             // Weight of every neighbour, dummies included, for the void term.
             let mut d_all = 0.0;
-            nl.for_each(i, |j| {
+            for &j in nl.decode(i, buf) {
+                let j = j as usize;
                 if !in_laplacian(j) {
                     d_all += weight((pos[j] - pi).norm(), re_lap);
-                    return;
+                    continue;
                 }
                 let r = (pos[j] - pi).norm();
                 d_all += weight(r, re_lap);
@@ -374,7 +380,7 @@ impl Ppe {
                     vals[slot] = -w as Entry;
                     slot += 1;
                 }
-            });
+            }
             // Unknown neighbours beyond re_lap were counted with w = 0.
             for s in slot..cols.len() {
                 cols[s] = k as u32;
@@ -396,13 +402,14 @@ impl Ppe {
             .for_each(|(t, (((cols, vals), diag), near))| {
                 let k0 = t * FILL_ROWS;
                 let base = row_start[k0] as usize;
+                let mut buf = Vec::new();
                 for (o, (d, r)) in diag.iter_mut().zip(near.iter_mut()).enumerate() {
                     let k = k0 + o;
                     let (s, e) = (
                         row_start[k] as usize - base,
                         row_start[k + 1] as usize - base,
                     );
-                    *r = fill(k, &mut cols[s..e], &mut vals[s..e], d);
+                    *r = fill(k, &mut cols[s..e], &mut vals[s..e], d, &mut buf);
                 }
             });
         self.rhs = particle.par_iter().map(|&i| rhs_of(i as usize)).collect();
@@ -677,11 +684,6 @@ impl Ppe {
             converged: true,
         };
         let m = self.rows;
-        let total = self.x.len();
-        for v in [&mut self.r, &mut self.z, &mut self.q] {
-            v.resize(m, 0.0);
-        }
-        self.p.resize(total, 0.0);
         let mut g = [m as f64, reduce::dot(&self.rhs, &self.rhs)];
         ranks.sum(&mut g);
         if g[0] == 0.0 {
@@ -702,7 +704,31 @@ impl Ppe {
             PpeSolver::Multigrid => self.solve_multigrid(goal, ranks),
         };
         ranks.ghosts(&self.unknown, &mut self.x);
+        self.release();
         rep
+    }
+
+    /// Sizes the CG's vectors (taken only after the multigrid setup, so
+    /// that they are not held through its Galerkin products).
+    fn work_vectors(&mut self) {
+        let m = self.rows;
+        for v in [&mut self.r, &mut self.z, &mut self.q] {
+            v.resize(m, 0.0);
+        }
+        self.p.resize(self.x.len(), 0.0);
+    }
+
+    /// Frees what only the solve needs, where it is large (blocks of their
+    /// own mapping, [`crate::memory::LARGE_BLOCK`]): the CG's vectors and
+    /// the multigrid hierarchy, rebuilt by the next solve anyway. Held until
+    /// then they sat next to the next step's new matrix at its assembly,
+    /// the step's memory peak (83 MB at 1e6 particles in 3D). Small ones
+    /// stay: taking them again cost the 2D scene of 1e5 particles 5 % a step.
+    fn release(&mut self) {
+        for v in [&mut self.r, &mut self.z, &mut self.q, &mut self.p] {
+            crate::memory::release_large(v);
+        }
+        self.mg.release_large();
     }
 
     /// `q = A x` for the current `x` (its ghosts refreshed first).
@@ -749,6 +775,7 @@ impl Ppe {
     /// Jacobi-preconditioned CG.
     fn solve_jacobi<R: Ranks + ?Sized>(&mut self, goal: Goal, ranks: &R) -> SolveReport {
         let m = self.rows;
+        self.work_vectors();
         self.residual_product(ranks);
         // r = b - A x, z = D^-1 r, p = z.
         let mut s: [f64; 2] = chunked2(
@@ -816,6 +843,7 @@ impl Ppe {
         if two_level {
             self.coarse_setup(ranks);
         }
+        self.work_vectors();
         self.residual_product(ranks);
         // r = b - A x.
         let rhs = &self.rhs;

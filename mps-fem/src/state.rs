@@ -170,7 +170,8 @@ impl<const D: usize> Simulation<D> {
 
     /// The fluid of a case, its time control, first dt and speed estimate.
     fn fluid_of(case: &Case, path: &Path) -> Result<(Fluid<D>, TimeControl, f64, f64), CaseError> {
-        let scene = Scene::<D>::build(case, path)?;
+        let mut scene = Scene::<D>::build(case, path)?;
+        scene.particles.shrink_to_fit();
         let s = &case.simulation;
         let dp = case.dp();
         let m = &case.mps;
