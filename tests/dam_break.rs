@@ -165,3 +165,30 @@ fn dam_break_3d_runs_to_its_end_with_a_physical_front() {
         );
     }
 }
+
+/// Neighbour lists as byte offsets (what scenes of 2^19 particles and more
+/// store, `neighbours::COMPACT_FROM`) step exactly as lists of the particles
+/// themselves: 30 steps of the 2D dam break and 10 of the 3D one, positions
+/// and pressures bitwise the same.
+#[test]
+fn compact_neighbour_lists_step_bitwise_like_index_lists() {
+    fn check<const D: usize>(name: &str, steps: usize) {
+        let path = repo().join(name);
+        let case = mps_fem::case::Case::load(&path).unwrap();
+        let run = |compact: bool| {
+            let mut sim = mps_fem::state::Simulation::<D>::from_case(&case, &path).unwrap();
+            sim.fluid_mut().nl.always_compact = compact;
+            for _ in 0..steps {
+                sim.advance().unwrap();
+            }
+            let p = &sim.fluid().particles;
+            (p.pos.clone(), p.pressure.clone())
+        };
+        let (a, b) = (run(false), run(true));
+        assert!(a.0 == b.0, "{name}: positions differ");
+        assert!(a.1 == b.1, "{name}: pressures differ");
+        assert!(a.1.iter().any(|&p| p > 0.0), "{name}: no pressure");
+    }
+    check::<2>("cases/dam-break-2d.toml", 30);
+    check::<3>("cases/dam-break-3d.toml", 10);
+}

@@ -181,6 +181,13 @@ impl<const D: usize> Grid<D> {
 /// stored in its own vector.
 const CHUNK: usize = 1024;
 
+/// Scenes of this many particles and more store their neighbours as byte
+/// offsets (memory first: the 3D scene of 1e6 particles stepped as fast
+/// either way); smaller ones as the particles themselves, which their
+/// operators visit faster (decoding a byte a pair made the 2D scene of 1e5
+/// particles 6-11 % slower a step).
+pub const COMPACT_FROM: usize = 1 << 19;
+
 /// The most rows a stencil has (3^(D-1), D <= 3).
 const MAX_ROWS: usize = 9;
 
@@ -247,10 +254,13 @@ pub struct NeighbourList {
     cell_start: Vec<u32>,
     stencil: Vec<isize>,
     /// Rows a record counts: the stencil's, or one whose offsets are the
-    /// particles themselves (`absolute`: a grid not sorted, whose runs
-    /// are not runs of particles).
+    /// particles themselves (`absolute`: a scene below
+    /// [`COMPACT_FROM`] particles, or a grid not sorted, whose runs are not
+    /// runs of particles).
     rows: usize,
     absolute: bool,
+    /// Byte offsets for every scene (tests), not only large ones.
+    pub always_compact: bool,
     /// The radius of the near part (the build's radius if none was given).
     pub near_radius: f64,
 }
@@ -289,7 +299,7 @@ impl NeighbourList {
         self.near_radius = near_radius;
         self.cell_start.clone_from(&grid.cell_start);
         self.stencil.clone_from(&grid.stencil);
-        self.absolute = !grid.sorted;
+        self.absolute = !grid.sorted || (pos.len() < COMPACT_FROM && !self.always_compact);
         self.rows = if self.absolute { 1 } else { grid.stencil.len() };
         // The longest run of three cells along axis 0.
         let longest = grid
@@ -369,16 +379,18 @@ impl NeighbourList {
                         let counts = list.len();
                         list.resize(counts + 2 * rows, O::default());
                         far.clear();
-                        let mut tally = [0usize; 2 * MAX_ROWS];
                         for (q, s) in grid.stencil.iter().enumerate() {
                             let cc = (cell as isize + s) as usize;
                             let (a, b) = (grid.cell_start[cc - 1], grid.cell_start[cc + 2]);
                             let q = if absolute { 0 } else { q };
+                            // Counted in registers, added to the row's
+                            // counts (one row holds all when absolute).
+                            let (mut nn, mut nf) = (0usize, 0usize);
                             for k in a..b {
-                                let j = if absolute {
-                                    grid.order[k as usize] as usize
-                                } else {
+                                let j = if grid.sorted {
                                     k as usize
+                                } else {
+                                    grid.order[k as usize] as usize
                                 };
                                 let r2 = (pos[j] - pi).norm_squared();
                                 if j != i && r2 < r2max {
@@ -386,16 +398,16 @@ impl NeighbourList {
                                         O::from_usize(if absolute { j } else { (k - a) as usize });
                                     if r2 < r2near {
                                         list.push(off);
-                                        tally[q] += 1;
+                                        nn += 1;
                                     } else {
                                         far.push(off);
-                                        tally[rows + q] += 1;
+                                        nf += 1;
                                     }
                                 }
                             }
-                        }
-                        for (slot, &t) in list[counts..counts + 2 * rows].iter_mut().zip(&tally) {
-                            *slot = O::from_usize(t);
+                            for (at, add) in [(counts + q, nn), (counts + rows + q, nf)] {
+                                list[at] = O::from_usize(list[at].to_usize() + add);
+                            }
                         }
                         list.append(far);
                     }
@@ -485,8 +497,14 @@ impl NeighbourList {
     /// Every neighbour of i, in the order [`NeighbourList::for_each`]
     /// visits them, decoded into `buf` (a hot loop then runs over a plain
     /// slice, its sums kept in registers).
+    /// Particles stored as themselves come as they are, `buf` unused.
     #[inline]
-    pub fn decode<'b>(&self, i: usize, buf: &'b mut Vec<u32>) -> &'b [u32] {
+    pub fn decode<'a>(&'a self, i: usize, buf: &'a mut Vec<u32>) -> &'a [u32] {
+        if let (Records::U32(chunks), true) = (&self.records, self.absolute) {
+            let c = i / CHUNK;
+            let (s, e) = (self.start[i + c] as usize, self.start[i + c + 1] as usize);
+            return if s == e { &[] } else { &chunks[c][s + 2..e] };
+        }
         buf.clear();
         self.for_each(i, |j| buf.push(j as u32));
         buf
@@ -556,26 +574,55 @@ mod tests {
         g.build(&pos).unwrap();
         let sorted: Vec<Vector<D>> = g.order.iter().map(|&k| pos[k as usize]).collect();
         let mut nl = NeighbourList::default();
-        for (pos, permuted) in [(pos.clone(), false), (sorted, true)] {
+        let cases = [
+            (pos.clone(), false, true),
+            (sorted.clone(), true, true),
+            (sorted, true, false),
+        ];
+        for (pos, permuted, compact) in cases {
             if permuted {
                 g.build(&pos).unwrap();
                 g.assume_sorted();
             }
+            nl.always_compact = compact;
             nl.build(&g, &pos, r);
             let stored = match &nl.records {
                 Records::U8(_) => 1,
                 Records::U16(_) => 2,
                 Records::U32(_) => 4,
             };
-            // A grid used as an indirection stores the particles themselves.
-            assert_eq!(stored, if permuted { width } else { 4 }, "bytes an offset");
+            // A grid used as an indirection, or a small scene, stores the
+            // particles themselves.
+            let expect = if permuted && compact { width } else { 4 };
+            assert_eq!(stored, expect, "bytes an offset");
+            let mut buf = Vec::new();
             for i in 0..pos.len() {
                 let mut mine: Vec<u32> = nl.of(i);
+                assert_eq!(nl.decode(i, &mut buf), &mine[..]);
                 mine.sort();
                 let brute: Vec<u32> = (0..pos.len() as u32)
                     .filter(|&j| j as usize != i && (pos[j as usize] - pos[i]).norm() < r)
                     .collect();
-                assert_eq!(mine, brute, "particle {i}, permuted {permuted}");
+                assert_eq!(
+                    mine, brute,
+                    "particle {i}, permuted {permuted}, compact {compact}"
+                );
+            }
+            // The near part at half the radius, then the far part.
+            nl.build_split(&g, &pos, r, 0.5 * r, |_| true);
+            for i in 0..pos.len() {
+                let near = nl.near(i);
+                let all = nl.of(i);
+                assert_eq!(&all[..near.len()], &near[..]);
+                let mut near = near;
+                near.sort();
+                let brute: Vec<u32> = (0..pos.len() as u32)
+                    .filter(|&j| j as usize != i && (pos[j as usize] - pos[i]).norm() < 0.5 * r)
+                    .collect();
+                assert_eq!(
+                    near, brute,
+                    "particle {i}, permuted {permuted}, compact {compact}"
+                );
             }
         }
     }
