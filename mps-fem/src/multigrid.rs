@@ -17,6 +17,7 @@
 
 use crate::reduce;
 use rayon::prelude::*;
+use std::sync::Mutex;
 
 /// Rows per parallel task.
 const CHUNK: usize = 4096;
@@ -128,7 +129,7 @@ pub struct Multigrid {
     chol: Vec<f64>,
     nc: usize,
     /// Unknowns and stored entries per level of the last setup (they
-    /// outlive [`Multigrid::release`]).
+    /// outlive [`Multigrid::release_large`]).
     shape: Vec<(usize, usize)>,
 }
 
@@ -335,12 +336,16 @@ fn chunk_rows<T: Send + Copy>(
     let (mut col, mut val) = (Vec::new(), Vec::new());
     let mut diag = Vec::with_capacity(nc);
     let mut acc = 0u32;
+    // Mark arrays (all `u32::MAX` between rows) kept for every batch, not
+    // made anew by each of a batch's tasks.
+    let pool = Mutex::new(Vec::new());
     for batch in (0..nchunks).step_by(GALERKIN_BATCH) {
         let parts: Vec<Rows<T>> = (batch..(batch + GALERKIN_BATCH).min(nchunks))
             .into_par_iter()
             .map_init(
-                || vec![u32::MAX; nc],
+                || Pooled::take(&pool, || vec![u32::MAX; nc]),
                 |mark, c| {
+                    let mark = &mut mark.0;
                     let rows = c * GALERKIN_CHUNK..((c + 1) * GALERKIN_CHUNK).min(nc);
                     let mut lens = Vec::with_capacity(rows.len());
                     let mut cols: Vec<u32> = Vec::new();
@@ -371,6 +376,23 @@ fn chunk_rows<T: Send + Copy>(
         }
     }
     (row_start, col, val, diag)
+}
+
+/// A vector lent by a pool, given back when dropped.
+struct Pooled<'a, V: Default>(V, &'a Mutex<Vec<V>>);
+
+impl<'a, V: Default> Pooled<'a, V> {
+    fn take(pool: &'a Mutex<Vec<V>>, new: impl FnOnce() -> V) -> Self {
+        let v = pool.lock().unwrap_or_else(|e| e.into_inner()).pop();
+        Pooled(v.unwrap_or_else(new), pool)
+    }
+}
+
+impl<V: Default> Drop for Pooled<'_, V> {
+    fn drop(&mut self) {
+        let v = std::mem::take(&mut self.0);
+        self.1.lock().unwrap_or_else(|e| e.into_inner()).push(v);
+    }
 }
 
 /// Rows of `P^T A P` over `a`'s stored entries, values mapped by `round`.

@@ -338,11 +338,29 @@ impl NeighbourList {
         radius: f64,
         wanted: &(impl Fn(usize) -> bool + Sync),
     ) {
+        // One loop per storage, the tests out of the candidates' loop.
+        match (grid.sorted, self.absolute) {
+            (true, false) => self.fill_as::<O, D, true, false>(chunks, grid, pos, radius, wanted),
+            (true, true) => self.fill_as::<O, D, true, true>(chunks, grid, pos, radius, wanted),
+            _ => self.fill_as::<O, D, false, true>(chunks, grid, pos, radius, wanted),
+        }
+    }
+
+    /// [`NeighbourList::fill`] for a grid `SORTED` or not, into records of
+    /// particles (`ABSOLUTE`) or of offsets in the stencil rows' runs.
+    fn fill_as<O: Offset, const D: usize, const SORTED: bool, const ABSOLUTE: bool>(
+        &mut self,
+        chunks: &mut Vec<Vec<O>>,
+        grid: &Grid<D>,
+        pos: &[Vector<D>],
+        radius: f64,
+        wanted: &(impl Fn(usize) -> bool + Sync),
+    ) {
         let r2max = radius * radius;
         let r2near = self.near_radius * self.near_radius;
         let n = pos.len();
         let nchunks = n.div_ceil(CHUNK);
-        let (rows, absolute) = (self.rows, self.absolute);
+        let rows = if ABSOLUTE { 1 } else { self.rows };
         chunks.truncate(nchunks);
         chunks.resize_with(nchunks, Vec::new);
         self.start.resize(n + nchunks, 0);
@@ -375,19 +393,21 @@ impl NeighbourList {
                         let Some(cell) = grid.cell_of(&pi) else {
                             continue;
                         };
-                        cells[o] = cell as u32;
+                        if !ABSOLUTE {
+                            cells[o] = cell as u32;
+                        }
                         let counts = list.len();
                         list.resize(counts + 2 * rows, O::default());
                         far.clear();
+                        // Counted in registers (one row holds all when
+                        // absolute).
+                        let (mut tn, mut tf) = (0usize, 0usize);
                         for (q, s) in grid.stencil.iter().enumerate() {
                             let cc = (cell as isize + s) as usize;
                             let (a, b) = (grid.cell_start[cc - 1], grid.cell_start[cc + 2]);
-                            let q = if absolute { 0 } else { q };
-                            // Counted in registers, added to the row's
-                            // counts (one row holds all when absolute).
                             let (mut nn, mut nf) = (0usize, 0usize);
                             for k in a..b {
-                                let j = if grid.sorted {
+                                let j = if SORTED {
                                     k as usize
                                 } else {
                                     grid.order[k as usize] as usize
@@ -395,7 +415,7 @@ impl NeighbourList {
                                 let r2 = (pos[j] - pi).norm_squared();
                                 if j != i && r2 < r2max {
                                     let off =
-                                        O::from_usize(if absolute { j } else { (k - a) as usize });
+                                        O::from_usize(if ABSOLUTE { j } else { (k - a) as usize });
                                     if r2 < r2near {
                                         list.push(off);
                                         nn += 1;
@@ -405,9 +425,16 @@ impl NeighbourList {
                                     }
                                 }
                             }
-                            for (at, add) in [(counts + q, nn), (counts + rows + q, nf)] {
-                                list[at] = O::from_usize(list[at].to_usize() + add);
+                            if ABSOLUTE {
+                                (tn, tf) = (tn + nn, tf + nf);
+                            } else {
+                                list[counts + q] = O::from_usize(nn);
+                                list[counts + rows + q] = O::from_usize(nf);
                             }
+                        }
+                        if ABSOLUTE {
+                            list[counts] = O::from_usize(tn);
+                            list[counts + 1] = O::from_usize(tf);
                         }
                         list.append(far);
                     }
