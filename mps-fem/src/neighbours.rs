@@ -322,33 +322,27 @@ impl NeighbourList {
             (_, 2) => records = Records::U16(Vec::new()),
             _ => records = Records::U32(Vec::new()),
         }
+        macro_rules! fill {
+            ($c:expr) => {
+                match (grid.sorted, self.absolute) {
+                    (true, false) => self.fill::<_, D, true, false>($c, grid, pos, radius, &wanted),
+                    (true, true) => self.fill::<_, D, true, true>($c, grid, pos, radius, &wanted),
+                    _ => self.fill::<_, D, false, true>($c, grid, pos, radius, &wanted),
+                }
+            };
+        }
         match &mut records {
-            Records::U8(c) => self.fill(c, grid, pos, radius, &wanted),
-            Records::U16(c) => self.fill(c, grid, pos, radius, &wanted),
-            Records::U32(c) => self.fill(c, grid, pos, radius, &wanted),
+            Records::U8(c) => fill!(c),
+            Records::U16(c) => fill!(c),
+            Records::U32(c) => fill!(c),
         }
         self.records = records;
     }
 
-    fn fill<O: Offset, const D: usize>(
-        &mut self,
-        chunks: &mut Vec<Vec<O>>,
-        grid: &Grid<D>,
-        pos: &[Vector<D>],
-        radius: f64,
-        wanted: &(impl Fn(usize) -> bool + Sync),
-    ) {
-        // One loop per storage, the tests out of the candidates' loop.
-        match (grid.sorted, self.absolute) {
-            (true, false) => self.fill_as::<O, D, true, false>(chunks, grid, pos, radius, wanted),
-            (true, true) => self.fill_as::<O, D, true, true>(chunks, grid, pos, radius, wanted),
-            _ => self.fill_as::<O, D, false, true>(chunks, grid, pos, radius, wanted),
-        }
-    }
-
-    /// [`NeighbourList::fill`] for a grid `SORTED` or not, into records of
-    /// particles (`ABSOLUTE`) or of offsets in the stencil rows' runs.
-    fn fill_as<O: Offset, const D: usize, const SORTED: bool, const ABSOLUTE: bool>(
+    /// Fills the records for a grid `SORTED` or not, with particles
+    /// (`ABSOLUTE`) or offsets in the stencil rows' runs: one loop per
+    /// storage, the tests out of the candidates' loop.
+    fn fill<O: Offset, const D: usize, const SORTED: bool, const ABSOLUTE: bool>(
         &mut self,
         chunks: &mut Vec<Vec<O>>,
         grid: &Grid<D>,
