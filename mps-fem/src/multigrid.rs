@@ -830,7 +830,6 @@ impl Multigrid {
         });
     }
 
-    /// Bytes held by the hierarchy.
     /// Frees the hierarchy ([`Multigrid::setup`] rebuilds it) if its first
     /// coarse matrix is a large block ([`crate::memory::LARGE_BLOCK`]).
     pub fn release_large(&mut self) {
@@ -845,6 +844,7 @@ impl Multigrid {
         }
     }
 
+    /// Bytes held by the hierarchy.
     pub fn bytes(&self) -> usize {
         let lv: usize = self
             .levels

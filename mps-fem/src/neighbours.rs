@@ -354,7 +354,7 @@ impl NeighbourList {
         let r2near = self.near_radius * self.near_radius;
         let n = pos.len();
         let nchunks = n.div_ceil(CHUNK);
-        let rows = if ABSOLUTE { 1 } else { self.rows };
+        let rows = self.rows;
         chunks.truncate(nchunks);
         chunks.resize_with(nchunks, Vec::new);
         self.start.resize(n + nchunks, 0);
