@@ -235,6 +235,12 @@ pub struct MpsSection {
     /// bound of the ghosts' (and applies whatever `void_dirichlet` says).
     #[serde(default)]
     pub free_surface: FreeSurface,
+    /// Wall particles with no fluid particle within the Laplacian radius
+    /// leave the PPE (no flux through them; not in the paper): true
+    /// (default) or false (every wall particle solved, as Eq. 6 is printed).
+    /// Matters where one solid covers another: a piston on the tank floor.
+    #[serde(default = "yes")]
+    pub dry_walls: bool,
     /// PPE preconditioner: "multigrid" (default: aggregation K-cycle, about
     /// 10x fewer seconds per step at 1e5 particles in 2D) or "jacobi".
     #[serde(default = "default_ppe_solver")]
@@ -309,6 +315,7 @@ impl Default for MpsSection {
             ppe_upper_triangle: false,
             void_dirichlet: true,
             free_surface: FreeSurface::Dirichlet,
+            dry_walls: true,
             courant_max: default_courant_max(),
         }
     }

@@ -55,6 +55,9 @@ pub trait Partition<const D: usize>: Ranks {
     }
     /// Ghosts take their owners' `fields`.
     fn refresh(&mut self, _p: &mut Particles<D>, _fields: Refresh) {}
+    /// Ghosts take their owners' values of a per-particle flag that is not
+    /// part of the particle state (the dry walls).
+    fn refresh_flags(&mut self, _flags: &mut [bool]) {}
     /// Element-wise maximum over the ranks.
     fn max(&self, _v: &mut [f64]) {}
     /// A step error on any rank stops every rank: the first one's reason.
@@ -591,6 +594,11 @@ impl<const D: usize> Partition<D> for Slabs<D> {
             let got = self.send(t, |i| [p.free_surface[i] as u8 as f64]);
             self.receive(&got, |i, [v]| p.free_surface[i] = v != 0.0);
         }
+    }
+
+    fn refresh_flags(&mut self, flags: &mut [bool]) {
+        let got = self.send(&self.traffic.refresh_bytes, |i| [flags[i] as u8 as f64]);
+        self.receive(&got, |i, [v]| flags[i] = v != 0.0);
     }
 
     fn max(&self, v: &mut [f64]) {

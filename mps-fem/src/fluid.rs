@@ -52,6 +52,14 @@ pub struct FluidParams<const D: usize> {
     /// The pressure condition at the free surface.
     #[serde(default)]
     pub free_surface: FreeSurface,
+    /// Walls with no fluid within the Laplacian radius leave the PPE
+    /// ([`surface::dry_walls`]); false solves every wall particle.
+    #[serde(default = "yes")]
+    pub dry_walls: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 /// The pressure condition at the free surface.
@@ -205,6 +213,8 @@ pub struct Fluid<const D: usize> {
     /// With ghosts: each particle's missing first moment at r* and its
     /// table coefficients, shared by Eq. 8's source and Eq. 4.
     ghost_of: Vec<(Vector<D>, surface::Ghost)>,
+    /// Walls out of the PPE this step ([`surface::dry_walls`]).
+    dry: Vec<bool>,
     have_list: bool,
     /// The positions of the last neighbour search (checkpoints rebuild
     /// the list from them).
@@ -254,6 +264,7 @@ impl<const D: usize> Fluid<D> {
             index_of_id: Vec::new(),
             scratch: Vec::new(),
             ghost_of: Vec::new(),
+            dry: Vec::new(),
             have_list: false,
             search_pos: Vec::new(),
         }
@@ -503,10 +514,21 @@ impl<const D: usize> Fluid<D> {
             );
             part.refresh(p, Refresh::SURFACE);
         }
+        if prm.dry_walls {
+            let p = &self.particles;
+            surface::dry_walls(&p.pos, &p.kind, &self.nl, ops.re_lap, &mut self.dry);
+            part.refresh_flags(&mut self.dry);
+        } else {
+            self.dry.clear();
+            self.dry.resize(self.particles.len(), false);
+        }
         // 6. PPE (Eq. 8), scaled by -n0 lambda / 2D.
         let scale = -1.0 / ops.laplacian_factor(D);
         if let Some(t) = &self.ppe.ghost {
             let (p, nl) = (&self.particles, &self.nl);
+            let near = &mut self.ppe.ghost_rows;
+            surface::near_surface(&p.pos, &p.kind, &p.free_surface, nl, ops.re_lap, near);
+            let near = &self.ppe.ghost_rows;
             self.ghost_of
                 .resize(p.len(), (Vector::<D>::zeros(), surface::Ghost::default()));
             self.ghost_of
@@ -514,8 +536,12 @@ impl<const D: usize> Fluid<D> {
                 .with_min_len(512)
                 .enumerate()
                 .for_each(|(i, g)| {
-                    let m = surface::missing_moment(i, &p.pos, nl, ops.re_lap);
-                    *g = (m, t.coefficients(m.norm()));
+                    *g = if near[i] {
+                        let m = surface::missing_moment(i, &p.pos, nl, ops.re_lap);
+                        (m, t.coefficients(m.norm()))
+                    } else {
+                        (Vector::<D>::zeros(), surface::Ghost::DEEP)
+                    };
                 });
         }
         {
@@ -528,13 +554,14 @@ impl<const D: usize> Fluid<D> {
             let own = &*part;
             let ghost = prm.free_surface == FreeSurface::Ghost;
             let ghost_of = &self.ghost_of;
+            let dry = &self.dry;
             self.ppe.assemble_rows(
                 &p.pos,
                 nl,
                 ops.re_lap,
-                |i| p.kind[i] != Kind::Dummy && (ghost || !p.free_surface[i]),
+                |i| p.kind[i] != Kind::Dummy && !dry[i] && (ghost || !p.free_surface[i]),
                 |i| own.owned(i),
-                |j| p.kind[j] != Kind::Dummy,
+                |j| p.kind[j] != Kind::Dummy && !dry[j],
                 |i| {
                     let div = ops.divergence(i, &p.pos, nl, &p.vel);
                     let b = if ghost {
@@ -592,6 +619,7 @@ impl<const D: usize> Fluid<D> {
                 });
             let idx = &self.index_of_id;
             let (pos, kind, wall_ref, fs) = (&p.pos, &p.kind, &p.wall_ref, &p.free_surface);
+            let dry = &self.dry;
             let solved = p.pressure.clone();
             p.pressure
                 .par_iter_mut()
@@ -604,7 +632,7 @@ impl<const D: usize> Fluid<D> {
                     };
                     if kind[i] == Kind::Dummy && w != NOT_HERE {
                         let w = w as usize;
-                        *pr = if fs[w] && prm.free_surface == FreeSurface::Dirichlet {
+                        *pr = if dry[w] || fs[w] && prm.free_surface == FreeSurface::Dirichlet {
                             0.0
                         } else {
                             (solved[w] + prm.density * prm.gravity.dot(&(pos[i] - pos[w]))).max(0.0)
@@ -731,6 +759,8 @@ impl<const D: usize> Fluid<D> {
             + self.ppe.bytes()
             + self.scratch.capacity() * 8 * D
             + self.number_density.capacity() * 8
+            + self.dry.capacity()
+            + self.ghost_of.capacity() * std::mem::size_of::<(Vector<D>, surface::Ghost)>()
     }
 }
 
@@ -805,6 +835,7 @@ mod damping_tests {
             ppe_upper_triangle: false,
             void_dirichlet: true,
             free_surface: FreeSurface::Dirichlet,
+            dry_walls: true,
         };
         let mut f = Fluid::new(
             p,

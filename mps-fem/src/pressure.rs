@@ -202,6 +202,9 @@ pub struct Ppe {
     /// surface ([`GhostTable`]) instead of void at p = 0; `void_n0`'s term
     /// is then the lower bound of theirs.
     pub ghost: Option<GhostTable>,
+    /// With ghosts: the particles whose rows take them (those near a free
+    /// surface, [`crate::surface::near_surface`]); empty: every row.
+    pub ghost_rows: Vec<bool>,
     /// Edge of the finest multigrid aggregates (m); 0 estimates it as twice
     /// the mean nearest-neighbour distance.
     pub aggregate_size: f64,
@@ -357,6 +360,7 @@ impl Ppe {
         }
         let void_n0 = self.void_n0;
         let ghost = self.ghost.as_ref();
+        let ghost_rows = &self.ghost_rows;
         let fill = |k: usize,
                     cols: &mut [u32],
                     vals: &mut [Entry],
@@ -402,7 +406,12 @@ impl Ppe {
                 // Ghosts lie beyond the surface (p_v <= 0): never less than
                 // the void at p = 0, which a droplet's or a filament's
                 // symmetric gaps (|m| ~ 0) would otherwise lose.
-                d += t.coefficients(m.norm()).laplacian.max(void_n0 - d_all);
+                let c = if ghost_rows.is_empty() || ghost_rows[i] {
+                    t.coefficients(m.norm()).laplacian
+                } else {
+                    0.0
+                };
+                d += c.max(void_n0 - d_all).max(0.0);
             } else if void_n0 > 0.0 {
                 d += (void_n0 - d_all).max(0.0);
             }
@@ -943,6 +952,7 @@ impl Ppe {
             + 8 * (self.diag.capacity() + self.rhs.capacity() + self.x.capacity())
             + 8 * (self.r.capacity() + self.z.capacity() + self.p.capacity() + self.q.capacity())
             + 8 * self.key.capacity()
+            + self.ghost_rows.capacity()
             + self.mg.bytes()
     }
 }

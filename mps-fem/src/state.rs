@@ -194,6 +194,7 @@ impl<const D: usize> Simulation<D> {
             ppe_upper_triangle: m.ppe_upper_triangle,
             void_dirichlet: m.void_dirichlet,
             free_surface: m.free_surface,
+            dry_walls: m.dry_walls,
         };
         let v0 = scene
             .particles

@@ -35,6 +35,71 @@ pub fn detect<const D: usize>(
         });
 }
 
+/// Marks the dry walls: wall particles with no fluid particle within the
+/// Laplacian radius `re_lap`. They leave the PPE (Eq. 6) like dummies, so a
+/// wall row beside them has no flux through them (not in the paper). Where
+/// one solid covers another (a piston's bottom on the tank floor, a plate
+/// standing on it) the covered walls are surrounded, so Eqs. 10-11 do not
+/// flag them; solved, they would carry the water's pressure under the solid
+/// to the dry side as a linear ramp, and the fluid at the corner would be
+/// drawn into it. A fluid row never sees a dry wall: a wall within `re_lap`
+/// of a fluid particle is wet.
+pub fn dry_walls<const D: usize>(
+    pos: &[Vector<D>],
+    kind: &[Kind],
+    nl: &NeighbourList,
+    re_lap: f64,
+    out: &mut Vec<bool>,
+) {
+    out.resize(pos.len(), false);
+    out.par_iter_mut()
+        .with_min_len(512)
+        .enumerate()
+        .for_each(|(i, dry)| {
+            *dry = kind[i] == Kind::Wall && {
+                let mut wet = false;
+                nl.for_each(i, |j| {
+                    wet |= kind[j] == Kind::Fluid && (pos[j] - pos[i]).norm() < re_lap;
+                });
+                !wet
+            };
+        });
+}
+
+/// Marks the particles that take the ghosts' terms: surface particles
+/// (Eqs. 10-11) and those with a fluid surface particle within `re_lap`,
+/// the layers whose neighbourhoods reach past the surface. Deeper down a
+/// missing moment comes from disorder or from a crowded wall, not from a
+/// surface: read as depth it would put p = 0 a few spacings above a
+/// particle under metres of water and pull it into a sink (measured: a
+/// fluid particle in the piston's corner of the solitary-wave tank, |m| =
+/// 2.9 dp, read as the third layer: 3 % off its row's diagonal, 130 Pa
+/// at 0.4 m depth, more than a layer's hydrostatic step).
+pub fn near_surface<const D: usize>(
+    pos: &[Vector<D>],
+    kind: &[Kind],
+    free_surface: &[bool],
+    nl: &NeighbourList,
+    re_lap: f64,
+    out: &mut Vec<bool>,
+) {
+    out.resize(pos.len(), false);
+    out.par_iter_mut()
+        .with_min_len(512)
+        .enumerate()
+        .for_each(|(i, near)| {
+            *near = free_surface[i] || {
+                let mut any = false;
+                nl.for_each(i, |j| {
+                    any |= free_surface[j]
+                        && kind[j] == Kind::Fluid
+                        && (pos[j] - pos[i]).norm() < re_lap;
+                });
+                any
+            };
+        });
+}
+
 /// The ghost-fluid free surface (`mps.free_surface = "ghost"`, an option;
 /// not in the paper). Surface particles become PPE unknowns, and the
 /// neighbours a particle lacks beyond the surface are ghosts whose pressure
@@ -124,11 +189,7 @@ impl GhostTable {
                 };
             }
         }
-        Ghost {
-            laplacian: 0.0,
-            gradient: 0.0,
-            density: 1.0,
-        }
+        Ghost::DEEP
     }
 }
 
@@ -141,6 +202,15 @@ pub struct Ghost {
     pub gradient: f64,
     /// The number density of a lattice particle at that depth, over n0.
     pub density: f64,
+}
+
+impl Ghost {
+    /// A particle whose neighbourhood misses nothing.
+    pub const DEEP: Ghost = Ghost {
+        laplacian: 0.0,
+        gradient: 0.0,
+        density: 1.0,
+    };
 }
 
 /// `m_i = -sum_j W(r_ij, re_lap) r_ij` over every neighbour (dummies
@@ -166,6 +236,105 @@ mod tests {
     use super::*;
     use crate::kernel::LatticeConstants;
     use crate::neighbours::Grid;
+
+    /// A 2D lattice of `kind_at(x, y)` over `0..w` x `0..h` (spacing 1)
+    /// and its neighbour list at `re`.
+    fn lattice_2d(
+        w: usize,
+        h: usize,
+        re: f64,
+        kind_at: impl Fn(usize, usize) -> Kind,
+    ) -> (Vec<Vector<2>>, Vec<Kind>, NeighbourList) {
+        let (mut pos, mut kind) = (Vec::new(), Vec::new());
+        for y in 0..h {
+            for x in 0..w {
+                pos.push(Vector::<2>::new(x as f64, y as f64));
+                kind.push(kind_at(x, y));
+            }
+        }
+        let mut g = Grid::new(
+            Vector::<2>::repeat(-1.0),
+            Vector::<2>::new(w as f64 + 1.0, h as f64 + 1.0),
+            re,
+        );
+        g.build(&pos).unwrap();
+        let mut nl = NeighbourList::default();
+        nl.build(&g, &pos, re);
+        (pos, kind, nl)
+    }
+
+    /// A block resting on the tank floor (the piston of a wave tank): the
+    /// floor's wall row runs under it and the block's bottom row lies on
+    /// the floor, all surrounded. Water fills x >= 20 above the floor. The
+    /// walls within re_lap = 4 of a fluid particle are wet; those further
+    /// under the block, and the block's walls, are dry; no fluid or dummy
+    /// particle is ever dry.
+    #[test]
+    fn walls_covered_by_another_solid_beyond_re_lap_of_the_water_are_dry() {
+        let re_lap = 4.0;
+        // The block: x < 14, y >= 4, its outer layer walls (bottom row and
+        // the face column x = 13), its inside dummies.
+        let (pos, kind, nl) = lattice_2d(40, 12, re_lap, |x, y| match (x, y) {
+            (_, 0..=2) => Kind::Dummy,
+            (_, 3) => Kind::Wall,
+            (0..=13, 4) | (13, _) => Kind::Wall,
+            (0..=12, _) => Kind::Dummy,
+            _ => Kind::Fluid,
+        });
+        let mut dry = Vec::new();
+        dry_walls(&pos, &kind, &nl, re_lap, &mut dry);
+        let at = |x: usize, y: usize| y * 40 + x;
+        let nearest_water = |i: usize| {
+            (0..pos.len())
+                .filter(|&j| kind[j] == Kind::Fluid)
+                .map(|j| (pos[j] - pos[i]).norm())
+                .fold(f64::INFINITY, f64::min)
+        };
+        let mut wet_under = 0;
+        for i in 0..pos.len() {
+            match kind[i] {
+                Kind::Wall => {
+                    assert_eq!(dry[i], nearest_water(i) >= re_lap, "{:?}", pos[i]);
+                    if !dry[i] && pos[i][1] == 3.0 && pos[i][0] < 14.0 {
+                        wet_under += 1;
+                    }
+                }
+                _ => assert!(!dry[i]),
+            }
+        }
+        // Under the block the floor is wet within re_lap of the corner
+        // particle (14, 4): x = 11..13.
+        assert!(!dry[at(11, 3)] && dry[at(10, 3)] && dry[at(2, 3)]);
+        assert_eq!(wet_under, 3);
+        // The block's bottom row likewise; its face column all wet.
+        assert!(!dry[at(11, 4)] && dry[at(10, 4)] && !dry[at(13, 11)]);
+    }
+
+    /// Only surface particles and those with a fluid surface particle
+    /// within re_lap take the ghosts' terms: in still water 12 layers deep,
+    /// the top five layers (the top one and the four within re_lap = 4 of
+    /// it), none below, whatever their neighbourhoods.
+    #[test]
+    fn ghosts_reach_only_the_layers_near_a_surface() {
+        let re_lap = 4.0;
+        let (pos, kind, nl) = lattice_2d(30, 12, re_lap, |_, _| Kind::Fluid);
+        let fs: Vec<bool> = pos.iter().map(|p| p[1] == 11.0).collect();
+        let mut near = Vec::new();
+        near_surface(&pos, &kind, &fs, &nl, re_lap, &mut near);
+        for (i, p) in pos.iter().enumerate() {
+            assert_eq!(near[i], p[1] > 7.0, "{p:?}");
+        }
+        // A wall surface particle does not gate the fluid beside it in.
+        let kind: Vec<Kind> = pos
+            .iter()
+            .map(|p| if p[0] == 0.0 { Kind::Wall } else { Kind::Fluid })
+            .collect();
+        let fs: Vec<bool> = pos.iter().map(|p| p[0] == 0.0).collect();
+        near_surface(&pos, &kind, &fs, &nl, re_lap, &mut near);
+        for (i, p) in pos.iter().enumerate() {
+            assert_eq!(near[i], p[0] == 0.0, "{p:?}");
+        }
+    }
 
     /// With hydrostatic pressure p = (l0/2 - y) below a flat top layer at
     /// y = 0, the ghosts make each layer's Laplacian vanish and its gradient
