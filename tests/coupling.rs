@@ -17,7 +17,7 @@ fn floating_box_stays_at_its_archimedes_draft() {
     let t0 = std::time::Instant::now();
     assert_eq!(run_case(&case, dir.path(), |_| {}), Outcome::Finished);
     println!("wall {:.1} s", t0.elapsed().as_secs_f64());
-    let (h, d0, dp) = (0.1, 0.05, 0.01);
+    let (h, d0, dp) = (0.1, 0.05, 0.005);
     let rows = body_rows(dir.path(), "box");
     assert!(rows.len() > 1000);
     let heave = rows
@@ -49,24 +49,22 @@ fn floating_box_stays_at_its_archimedes_draft() {
         );
         worst = worst.max((draft - d0).abs() / h);
     }
-    // ISSUE 5 TARGET MISSED NARROWLY: the target is 2 % of h on the draft.
-    // The case carries the wall pressures to the box's faces
-    // (`face_pressure`) and puts the water's zero of pressure half a
-    // spacing above its top layer (`mps.free_surface = "ghost"`). Measured
-    // at dp = 0.01 (relaxation 0.1): the draft error is at most 2.1 % of h
-    // (mean +0.3 %), the box heaves by up to 2.4 mm. Its heave about the
-    // draft varies from run to run: to 3 s the error reaches 4.4 % (mean
-    // +0.7 %), at dp = 0.005 3.0 %. With Eqs. 10-11's p = 0 on the top
-    // layer it was 5.6 % with the faces and 4.6 % without either. Kept as
-    // a measured regression guard, not as a pass of the issue's tolerance:
+    // Issue 5's tolerance: 2 % of h. The case carries the wall pressures
+    // to the box's faces (`face_pressure`), puts the water's zero of
+    // pressure half a spacing above its top layer (`mps.free_surface =
+    // "ghost"`) and resolves h with 20 spacings (dp = 0.005). Measured:
+    // at most 1.1 % of h, mean +0.06 %, RMS 0.5 % (to 3 s the same worst,
+    // mean -0.08 %). At dp = 0.01 the box's heave about its draft reaches
+    // 2.8 % by 1.5 s and 3.7 % by 3 s; with Eqs. 10-11's p = 0 on the top
+    // layer it was 5.6 % with the faces and 4.6 % without either.
     assert!(
-        worst < 0.03,
-        "draft off by {:.2} % of h (measured 2.1 %, target 2 %)",
+        worst < 0.02,
+        "draft off by {:.2} % of h (measured 1.1 %, target 2 %)",
         100.0 * worst
     );
     assert!(
         heave / h < 0.04,
-        "heave {:.2} % of h (measured 2.4 %)",
+        "heave {:.2} % of h (measured 1.2 %)",
         100.0 * heave / h
     );
     assert!(roll < 0.05, "roll {roll} rad");
@@ -130,6 +128,9 @@ fn a_body_pressure_probe_reads_the_hydrostatic_pressure_at_the_keel() {
     let dir = tempfile::tempdir().unwrap();
     let case = repo().join("cases/floating-rest.toml");
     let outcome = run_case(&case, dir.path(), |c| {
+        // The case's dp 0.005 resolves the draft finely; the probe's
+        // reading needs no more than dp 0.01.
+        c.simulation.dp = Some(0.01);
         c.simulation.end_time = 0.5;
         c.bodies[0]
             .pressure_probes
@@ -174,6 +175,9 @@ fn sub_iterations_remove_the_added_mass_flip_that_the_explicit_scheme_reports() 
     let run = |iterations: usize, relaxation: f64| {
         let dir = tempfile::tempdir().unwrap();
         let out = run_case(&case, dir.path(), |c| {
+            // dp 0.01 (the case's 0.005 resolves the draft; the coupling's
+            // flip shows at either).
+            c.simulation.dp = Some(0.01);
             c.simulation.end_time = 0.3;
             c.coupling.relaxation = relaxation;
             c.coupling.iterations = iterations;

@@ -205,6 +205,8 @@ fn a_very_light_box_flips_without_the_remedy_and_is_smooth_with_sub_iterations()
     let run = |iterations: usize, relaxation: f64| {
         let dir = tempfile::tempdir().unwrap();
         let out = run_case(&case, dir.path(), |c| {
+            // dp 0.01, the draft of 1 cm one spacing (the case: 0.005).
+            c.simulation.dp = Some(0.01);
             c.simulation.end_time = 0.15;
             c.coupling.relaxation = relaxation;
             c.coupling.iterations = iterations;

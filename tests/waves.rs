@@ -45,18 +45,19 @@ fn the_piston_makes_a_solitary_wave_that_crosses_the_tank() {
         );
         crests.push((x, eta, t, t_kdv));
     }
-    // ISSUE 7 TARGETS MISSED at the bow gauge (x = 5.5 m): crest within
-    // 5 % of A and arrival within 2 %. Measured at dp = 0.02 (H/20): the
-    // crest is within 4 % of A 1 m from the piston and decays along the
-    // tank to about 0.68 A at 5.5 m (0.76 A at dp = 0.01: numerical
-    // dissipation falling with dp), arriving about 2 % late (a lower wave
-    // is slower). Guards on what was measured, not the issue's tolerance:
+    // ISSUE 7 TARGET MISSED at the bow gauge (x = 5.5 m): crest within 5 %
+    // of A (arrival within 2 %: met). Measured at dp = 0.02 (H/20) with the
+    // case's ghost free surface: the crest is within 1 % of A 1 m from the
+    // piston and 8 % at 3 m, then falls to 0.76 A at 4 m and at 5.5 m
+    // (0.78 A at dp = 0.01), arriving 1.3 % late (a lower wave is
+    // slower); with Eqs. 10-11's p = 0 on the top layer 0.68 A, +1.9 %.
+    // Guards on what was measured, not the issue's crest tolerance:
     let (_, eta1, _, _) = crests[0];
     assert!((eta1 / a - 1.0).abs() < 0.10, "crest at 1 m: {eta1}");
     let (_, eta, t, t_kdv) = crests[4];
     assert!(
         eta > 0.6 * a,
-        "crest at the bow {eta:.4} m (measured 0.68 A)"
+        "crest at the bow {eta:.4} m (measured 0.76 A)"
     );
     assert!((t / t_kdv - 1.0).abs() < 0.05, "arrival {t} vs {t_kdv}");
     // The crest only decays (within the gauges' noise, 10 % of A).
@@ -68,10 +69,11 @@ fn the_piston_makes_a_solitary_wave_that_crosses_the_tank() {
 /// Rayleigh's profile (`profile = "rayleigh"`, k = sqrt(3 A / (4 H^2 (H +
 /// A)))) against the paper's KdV one on the same tank at dp = 0.04 (H/10;
 /// 2 x 8 s): the piston travels 2 A / (k H), sqrt(1 + A/H) = 1.26 times
-/// KdV's stroke, and the bow crest keeps more of A. Measured: bow crest
-/// -34 % (KdV) and -21 % (Rayleigh) of A at dp 0.04; -32 % and -17 % at
-/// dp 0.02. The guard asks for 5 points of A (the top-particle gauge's
-/// noise is about that).
+/// KdV's stroke, and the bow crest keeps more of A. Measured with the
+/// case's ghost free surface: bow crest -18.2 % (KdV) and -8.9 %
+/// (Rayleigh) of A at dp 0.04 (with Eqs. 10-11: -34 % and -21 %; -32 %
+/// and -17 % at dp 0.02). The guard asks for 5 points of A (the
+/// top-particle gauge's noise is about that).
 #[test]
 fn rayleighs_profile_strokes_further_and_keeps_more_of_the_crest() {
     let case = repo().join("cases/solitary-wave.toml");
@@ -113,5 +115,46 @@ fn rayleighs_profile_strokes_further_and_keeps_more_of_the_crest() {
         "bow crests KdV {} and Rayleigh {} m",
         bow[0],
         bow[1]
+    );
+}
+
+/// The piston's corner at dp = 0.01 (H/40), to 0.5 s: the tank floor's
+/// wall particles under the piston are dry (no fluid within re_lap) and
+/// leave the PPE, and the ghosts reach only the layers near the surface.
+/// Before both mends the floor under the piston carried the water's
+/// pressure to the piston's dry back as a ramp, the crowded corner
+/// particle read as a surface layer, and it slipped under the piston:
+/// the run stopped at 0.32 s (README, Design, "Dry walls"). Every fluid
+/// particle must stay in front of the piston's face (within dp / 2 of
+/// it, the wall particles' own half spacing).
+#[test]
+fn no_fluid_slips_under_the_piston_at_the_finer_dp() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = repo().join("cases/solitary-wave.toml");
+    let dp = 0.01;
+    let outcome = run_case(&case, dir.path(), |c| {
+        c.simulation.dp = Some(dp);
+        c.simulation.end_time = 0.5;
+    });
+    assert_eq!(outcome, Outcome::Finished);
+    let rows = body_rows(dir.path(), "piston");
+    let mut nearest = f64::INFINITY;
+    for f in frames(dir.path()) {
+        let cg = rows
+            .iter()
+            .min_by(|a, b| (a[0] - f.time).abs().total_cmp(&(b[0] - f.time).abs()))
+            .unwrap()[1];
+        // The piston is 0.1 m thick: its face at cg + 0.05.
+        let face = cg + 0.05;
+        for (k, p) in f.pos.iter().enumerate() {
+            if f.kind[k] == 0 {
+                nearest = nearest.min(p[0] - face);
+            }
+        }
+    }
+    println!("fluid nearest the piston's face: {nearest:+.4} m from it");
+    assert!(
+        nearest > -0.5 * dp,
+        "a fluid particle {nearest} m from the piston's face (behind it)"
     );
 }

@@ -527,7 +527,7 @@ impl<const D: usize> Fluid<D> {
         if let Some(t) = &self.ppe.ghost {
             let (p, nl) = (&self.particles, &self.nl);
             let near = &mut self.ppe.ghost_rows;
-            surface::near_surface(&p.pos, &p.kind, &p.free_surface, nl, ops.re_lap, near);
+            surface::near_surface(&p.pos, &p.kind, &p.free_surface, nl, t.reach(), near);
             let near = &self.ppe.ghost_rows;
             self.ghost_of
                 .resize(p.len(), (Vector::<D>::zeros(), surface::Ghost::default()));

@@ -67,8 +67,8 @@ pub fn dry_walls<const D: usize>(
 }
 
 /// Marks the particles that take the ghosts' terms: surface particles
-/// (Eqs. 10-11) and those with a fluid surface particle within `re_lap`,
-/// the layers whose neighbourhoods reach past the surface. Deeper down a
+/// (Eqs. 10-11) and those with a fluid surface particle within `reach`
+/// ([`GhostTable::reach`]: the layers the table covers). Deeper down a
 /// missing moment comes from disorder or from a crowded wall, not from a
 /// surface: read as depth it would put p = 0 a few spacings above a
 /// particle under metres of water and pull it into a sink (measured: a
@@ -80,7 +80,7 @@ pub fn near_surface<const D: usize>(
     kind: &[Kind],
     free_surface: &[bool],
     nl: &NeighbourList,
-    re_lap: f64,
+    reach: f64,
     out: &mut Vec<bool>,
 ) {
     out.resize(pos.len(), false);
@@ -93,7 +93,7 @@ pub fn near_surface<const D: usize>(
                 nl.for_each(i, |j| {
                     any |= free_surface[j]
                         && kind[j] == Kind::Fluid
-                        && (pos[j] - pos[i]).norm() < re_lap;
+                        && (pos[j] - pos[i]).norm() < reach;
                 });
                 any
             };
@@ -164,6 +164,12 @@ impl GhostTable {
             density,
             h0: 0.5 * l0,
         }
+    }
+
+    /// How far below a surface particle the table's layers reach: the
+    /// deepest layer that misses a site, plus half a spacing.
+    pub fn reach(&self) -> f64 {
+        (self.m.len() as f64 - 1.5) * 2.0 * self.h0
     }
 
     /// The Laplacian and gradient coefficients and the expected number
@@ -311,18 +317,23 @@ mod tests {
     }
 
     /// Only surface particles and those with a fluid surface particle
-    /// within re_lap take the ghosts' terms: in still water 12 layers deep,
-    /// the top five layers (the top one and the four within re_lap = 4 of
-    /// it), none below, whatever their neighbourhoods.
+    /// within the table's reach take the ghosts' terms: in still water 12
+    /// layers deep, the top three layers (those the 2D table at re_lap = 4
+    /// covers: below them a lattice particle misses nothing), none below,
+    /// whatever their neighbourhoods.
     #[test]
     fn ghosts_reach_only_the_layers_near_a_surface() {
         let re_lap = 4.0;
+        let lat = LatticeConstants::new(2, 1.0, 2.1, re_lap);
+        let table = GhostTable::new(2, 1.0, 2.1, re_lap, lat.n0);
+        assert_eq!(table.reach(), 2.5);
+        assert!(table.coefficients(0.0) == Ghost::DEEP);
         let (pos, kind, nl) = lattice_2d(30, 12, re_lap, |_, _| Kind::Fluid);
         let fs: Vec<bool> = pos.iter().map(|p| p[1] == 11.0).collect();
         let mut near = Vec::new();
-        near_surface(&pos, &kind, &fs, &nl, re_lap, &mut near);
+        near_surface(&pos, &kind, &fs, &nl, table.reach(), &mut near);
         for (i, p) in pos.iter().enumerate() {
-            assert_eq!(near[i], p[1] > 7.0, "{p:?}");
+            assert_eq!(near[i], p[1] > 8.0, "{p:?}");
         }
         // A wall surface particle does not gate the fluid beside it in.
         let kind: Vec<Kind> = pos
@@ -330,7 +341,7 @@ mod tests {
             .map(|p| if p[0] == 0.0 { Kind::Wall } else { Kind::Fluid })
             .collect();
         let fs: Vec<bool> = pos.iter().map(|p| p[0] == 0.0).collect();
-        near_surface(&pos, &kind, &fs, &nl, re_lap, &mut near);
+        near_surface(&pos, &kind, &fs, &nl, table.reach(), &mut near);
         for (i, p) in pos.iter().enumerate() {
             assert_eq!(near[i], p[0] == 0.0, "{p:?}");
         }
