@@ -51,19 +51,33 @@ pub fn dry_walls<const D: usize>(
     re_lap: f64,
     out: &mut Vec<bool>,
 ) {
-    out.resize(pos.len(), false);
+    mark(out, pos.len(), |i| {
+        kind[i] == Kind::Wall && !any_within(i, pos, nl, re_lap, |j| kind[j] == Kind::Fluid)
+    });
+}
+
+/// `out[i] = flag(i)` for every particle, in parallel.
+fn mark(out: &mut Vec<bool>, n: usize, flag: impl Fn(usize) -> bool + Sync) {
+    out.resize(n, false);
     out.par_iter_mut()
         .with_min_len(512)
         .enumerate()
-        .for_each(|(i, dry)| {
-            *dry = kind[i] == Kind::Wall && {
-                let mut wet = false;
-                nl.for_each(i, |j| {
-                    wet |= kind[j] == Kind::Fluid && (pos[j] - pos[i]).norm() < re_lap;
-                });
-                !wet
-            };
-        });
+        .for_each(|(i, o)| *o = flag(i));
+}
+
+/// Whether a neighbour j of i with `pick(j)` lies closer than `reach`.
+fn any_within<const D: usize>(
+    i: usize,
+    pos: &[Vector<D>],
+    nl: &NeighbourList,
+    reach: f64,
+    pick: impl Fn(usize) -> bool,
+) -> bool {
+    let mut any = false;
+    nl.for_each(i, |j| {
+        any |= pick(j) && (pos[j] - pos[i]).norm() < reach;
+    });
+    any
 }
 
 /// Marks the particles that take the ghosts' terms: surface particles
@@ -83,21 +97,12 @@ pub fn near_surface<const D: usize>(
     reach: f64,
     out: &mut Vec<bool>,
 ) {
-    out.resize(pos.len(), false);
-    out.par_iter_mut()
-        .with_min_len(512)
-        .enumerate()
-        .for_each(|(i, near)| {
-            *near = free_surface[i] || {
-                let mut any = false;
-                nl.for_each(i, |j| {
-                    any |= free_surface[j]
-                        && kind[j] == Kind::Fluid
-                        && (pos[j] - pos[i]).norm() < reach;
-                });
-                any
-            };
-        });
+    mark(out, pos.len(), |i| {
+        free_surface[i]
+            || any_within(i, pos, nl, reach, |j| {
+                free_surface[j] && kind[j] == Kind::Fluid
+            })
+    });
 }
 
 /// The ghost-fluid free surface (`mps.free_surface = "ghost"`, an option;
