@@ -227,21 +227,26 @@ fn run_sh_pipes_mps_gen_beam_props_mps_fem_and_post_consistently() {
 
 /// The ship of the main job in still water (issue 7: "before the wave
 /// arrives it floats at its draft (within 2 %)"): `run.sh` at the default
-/// dp = 0.05 to t = 1.2 s (the crest is then more than 4 m from the bow),
-/// the mean draft over the beam's nodes (0.56 m - node z: the axis sits
-/// 0.16 m above the keel, the still water at 0.4 m) every frame. Measured
-/// with the wall areas and the balanced beam (2026-12-19): within -2.4 ..
-/// +0.9 % (the ship dips and rises once); before them, with dp^2 areas,
-/// +9.5 % by 0.4 s and +15 % by 1.6 s. ISSUE 7 TARGET MISSED by 0.4 point
-/// at the worst frame: held here as a 3 % regression guard. About 3-6
-/// minutes on 2 cores: `bash tests/run.sh --ignored`.
+/// dp = 0.05 to t = 2.0 s (the crest passes the bow at about 3.3 s; its
+/// leading edge, 1 % of A, reaches the bow near 2.4 s). The draft is the
+/// sinkage of the centre of mass: 0.56 m minus the mass-weighted mean z of
+/// the beam's nodes (the axis sits 0.16 m above the keel, the still water
+/// at 0.4 m), the lumped masses of the frames' `mass_per_length`. It is the
+/// rigid-body heave, because the elastic modes are mass-orthogonal to the
+/// rigid ones; the plain mean over the nodes and the end nodes' drafts are
+/// printed too (the soft ends sag: with ghosts the bow and stern drafts
+/// reach +23 % and +31 % by 1.8 s while the centre holds).
+/// Measured 2026-12-24 with `mps.free_surface = "ghost"`: the centre within
+/// -1.31 .. +0.72 % to 2.4 s (plain mean up to +3.3 %); before the ghosts
+/// (Eqs. 10-11) -2.6 % (plain mean -2.4 % at 0.6 s). Issue 7's 2 % is the
+/// tolerance. About 3-6 minutes on 2 cores: `bash tests/run.sh --ignored`.
 #[test]
 #[ignore]
 fn kvlcc2_floats_near_its_draft_in_still_water() {
     let bin = tool_binaries(env!("CARGO_BIN_EXE_mps-fem"));
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("kvlcc2");
-    let mut args: Vec<&std::ffi::OsStr> = ["--end", "1.2", "--out"]
+    let mut args: Vec<&std::ffi::OsStr> = ["--end", "2.0", "--out"]
         .iter()
         .map(std::ffi::OsStr::new)
         .collect();
@@ -259,32 +264,64 @@ fn kvlcc2_floats_near_its_draft_in_still_water() {
         })
         .collect();
     paths.sort();
-    assert!(paths.len() >= 20, "{} structure frames", paths.len());
-    let mut worst = 0.0f64;
-    for p in &paths {
+    assert!(paths.len() >= 40, "{} structure frames", paths.len());
+    let ship = |p: &Path| -> (f64, Vec<f64>, Vec<f64>, Vec<f64>) {
         let v: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
-        let ship = v["bodies"]
+        let b = v["bodies"]
             .as_array()
             .unwrap()
             .iter()
             .find(|b| b["name"] == "ship")
-            .unwrap();
-        let z: Vec<f64> = ship["points"]
+            .unwrap()
+            .clone();
+        let col = |k: usize| -> Vec<f64> {
+            b["points"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|q| q[k].as_f64().unwrap())
+                .collect()
+        };
+        let m = b["mass_per_length"]
             .as_array()
             .unwrap()
             .iter()
-            .map(|q| q[2].as_f64().unwrap())
+            .map(|q| q.as_f64().unwrap())
             .collect();
-        let draft = 0.56 - z.iter().sum::<f64>() / z.len() as f64;
-        let err = draft / 0.2 - 1.0;
+        (v["time"].as_f64().unwrap(), col(0), col(2), m)
+    };
+    // Lumped node masses as the beam's (half of each element's mean m L
+    // to either node), from the undeformed frame.
+    let (_, x0, _, m) = ship(&paths[0]);
+    let mut mass = vec![0.0; x0.len()];
+    for e in 0..x0.len() - 1 {
+        let me = 0.5 * (m[e] + m[e + 1]) * (x0[e + 1] - x0[e]);
+        mass[e] += 0.5 * me;
+        mass[e + 1] += 0.5 * me;
+    }
+    let total: f64 = mass.iter().sum();
+    let mut worst = 0.0f64;
+    let mut worst_plain = 0.0f64;
+    for p in &paths {
+        let (t, _, z, _) = ship(p);
+        let cg = 0.56 - z.iter().zip(&mass).map(|(z, m)| z * m).sum::<f64>() / total;
+        let plain = 0.56 - z.iter().sum::<f64>() / z.len() as f64;
+        let err = cg / 0.2 - 1.0;
         println!(
-            "t = {:.2} s mean draft {draft:.4} m ({:+.2} %)",
-            v["time"].as_f64().unwrap(),
-            100.0 * err
+            "t = {t:.2} s draft of the centre {cg:.4} m ({:+.2} %), plain mean {:+.2} %, bow {:.4} m, stern {:.4} m",
+            100.0 * err,
+            100.0 * (plain / 0.2 - 1.0),
+            0.56 - z[0],
+            0.56 - z[z.len() - 1]
         );
         worst = worst.max(err.abs());
+        worst_plain = worst_plain.max((plain / 0.2 - 1.0).abs());
     }
-    println!("worst {:.2} % (issue 7: 2 %)", 100.0 * worst);
-    assert!(worst < 0.03, "mean draft off by {:.2} %", 100.0 * worst);
+    println!(
+        "worst {:.2} % (issue 7: 2 %); plain mean over the nodes {:.2} %",
+        100.0 * worst,
+        100.0 * worst_plain
+    );
+    assert!(worst < 0.02, "draft off by {:.2} %", 100.0 * worst);
 }
