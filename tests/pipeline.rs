@@ -234,8 +234,9 @@ fn run_sh_pipes_mps_gen_beam_props_mps_fem_and_post_consistently() {
 /// at 0.4 m), the lumped masses of the frames' `mass_per_length`. It is the
 /// rigid-body heave, because the elastic modes are mass-orthogonal to the
 /// rigid ones; the plain mean over the nodes and the end nodes' drafts are
-/// printed too (the soft ends sag: with ghosts the bow and stern drafts
-/// reach +23 % and +31 % by 1.8 s while the centre holds).
+/// printed too (the soft ends sag under the moment of the end pressures,
+/// which act below the beam's axis: the bow and stern drafts reach +23 %
+/// and +30 % by 1.6-1.8 s while the centre holds; cases/README.md).
 /// Measured 2026-12-24 with `mps.free_surface = "ghost"`: the centre within
 /// -1.31 .. +0.72 % to 2.4 s (plain mean up to +3.3 %); before the ghosts
 /// (Eqs. 10-11) -2.6 % (plain mean -2.4 % at 0.6 s). Issue 7's 2 % is the
