@@ -253,59 +253,31 @@ fn kvlcc2_floats_near_its_draft_in_still_water() {
         .collect();
     args.push(out.as_os_str());
     run_script("cases/kvlcc2-solitary/run.sh", &args, &bin);
-    let frames = out.join("run").join("frames");
-    let mut paths: Vec<_> = std::fs::read_dir(&frames)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| {
-            p.file_name()
-                .unwrap()
-                .to_string_lossy()
-                .starts_with("structure_")
-        })
-        .collect();
-    paths.sort();
-    assert!(paths.len() >= 40, "{} structure frames", paths.len());
-    let ship = |p: &Path| -> (f64, Vec<f64>, Vec<f64>, Vec<f64>) {
-        let v: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
-        let b = v["bodies"]
-            .as_array()
+    let ships: Vec<(f64, mps_fem::frame::BodyFrame)> =
+        mps_fem::frame::list_structures(&out.join("run"))
             .unwrap()
             .iter()
-            .find(|b| b["name"] == "ship")
-            .unwrap()
-            .clone();
-        let col = |k: usize| -> Vec<f64> {
-            b["points"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|q| q[k].as_f64().unwrap())
-                .collect()
-        };
-        let m = b["mass_per_length"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|q| q.as_f64().unwrap())
+            .map(|(_, p)| {
+                let f = mps_fem::frame::read_structures(p).unwrap();
+                let ship = f.bodies.into_iter().find(|b| b.name == "ship").unwrap();
+                (f.time, ship)
+            })
             .collect();
-        (v["time"].as_f64().unwrap(), col(0), col(2), m)
-    };
+    assert!(ships.len() >= 40, "{} structure frames", ships.len());
     // Lumped node masses as the beam's (half of each element's mean m L
     // to either node), from the undeformed frame.
-    let (_, x0, _, m) = ship(&paths[0]);
+    let (x0, m) = (&ships[0].1.points, &ships[0].1.mass_per_length);
     let mut mass = vec![0.0; x0.len()];
     for e in 0..x0.len() - 1 {
-        let me = 0.5 * (m[e] + m[e + 1]) * (x0[e + 1] - x0[e]);
+        let me = 0.5 * (m[e] + m[e + 1]) * (x0[e + 1][0] - x0[e][0]);
         mass[e] += 0.5 * me;
         mass[e + 1] += 0.5 * me;
     }
     let total: f64 = mass.iter().sum();
     let mut worst = 0.0f64;
     let mut worst_plain = 0.0f64;
-    for p in &paths {
-        let (t, _, z, _) = ship(p);
+    for (t, ship) in &ships {
+        let z: Vec<f64> = ship.points.iter().map(|q| q[2]).collect();
         let cg = 0.56 - z.iter().zip(&mass).map(|(z, m)| z * m).sum::<f64>() / total;
         let plain = 0.56 - z.iter().sum::<f64>() / z.len() as f64;
         let err = cg / 0.2 - 1.0;
