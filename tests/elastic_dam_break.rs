@@ -141,26 +141,29 @@ fn check_peak(o: &Obstruction) {
     );
 }
 
+/// The RMS error against each reference no larger than the other
+/// reference's RMS against it.
+fn check_rms(o: &Obstruction) {
+    for (rms, _, n, orms) in &o.errors {
+        assert!(
+            rms <= orms,
+            "rms {rms:.5} m over {n} points, more than the references differ ({orms:.5} m)"
+        );
+    }
+}
+
 /// Default resolution (dp = L/48), t <= 0.4 s: the impact, the peak and
 /// the swing back (the whole 0.7 s is the ignored test below).
 #[test]
 fn elastic_obstruction_tip_peaks_with_the_references() {
     let o = obstruction(None, 0.4);
     check_peak(&o);
-    // ISSUE 5 TARGET MISSED (the RMS part): measured at dp = L/48 over
-    // t <= 0.4 s: 0.0075 m against Sun et al. (the PFEM curve is 0.0058 m
-    // from it) and 0.0112 m against Idelsohn et al. (the MPS-DEM curve is
-    // 0.0066 m from it). The peak (0.0450 m at 0.214 s, -4.9 %) and its
-    // time agree; after the peak this linear beam springs back faster and
-    // further than both references (0.018 m at 0.32 s against their
-    // 0.030-0.039 m). Kept as a measured regression guard; the strict
-    // check is in the ignored test.
-    for (rms, _, _, orms) in &o.errors {
-        assert!(
-            *rms < 0.013,
-            "rms {rms:.5} m (reference spread {orms:.5} m)"
-        );
-    }
+    // Measured at dp = L/48 over t <= 0.4 s with the corotational beam:
+    // 0.0036 m against Sun et al. (the PFEM curve is 0.0057 m from it) and
+    // 0.0057 m against Idelsohn et al. (the MPS-DEM curve is 0.0066 m from
+    // it). The linear beam (`geometry = "linear"`) peaks as high but
+    // springs back faster and further (0.0079 and 0.0115 m): it fails this.
+    check_rms(&o);
 }
 
 /// The whole reference span (0.7 s) at the default dp and at L/73 =
@@ -173,12 +176,7 @@ fn elastic_obstruction_full_span_and_finer_dp() {
         println!("dp = {dp:?}");
         let o = obstruction(dp, 0.7);
         check_peak(&o);
-        for (rms, _, n, orms) in &o.errors {
-            assert!(
-                rms <= orms,
-                "rms {rms:.5} m over {n} points, more than the references differ ({orms:.5} m)"
-            );
-        }
+        check_rms(&o);
     }
 }
 
