@@ -2,8 +2,10 @@
 //! an elastic obstruction (`cases/elastic-obstruction.toml`, against the
 //! MPS-DEM and PFEM results of Sun et al. 2019 and Idelsohn et al. 2008)
 //! and pushing open an elastic gate (`cases/elastic-gate.toml`, against
-//! the experiment of Antoci et al. 2007). Both structures are 2D linear
-//! beams coupled through their boundary particles (staggered scheme).
+//! the experiment of Antoci et al. 2007). Both structures are 2D beams
+//! coupled through their boundary particles (staggered scheme): the
+//! obstruction corotational (its tip moves over half its height), the
+//! gate linear.
 //! `cargo test --release -p mps-fem --test elastic_dam_break -- --nocapture`
 //! prints the figures; `-- --include-ignored` adds the finer and longer
 //! runs and the tolerance checks that miss.
