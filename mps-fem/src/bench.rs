@@ -9,9 +9,26 @@ use crate::state::Simulation;
 use std::path::Path;
 use std::time::Instant;
 
+/// What a scene's target count counts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Count {
+    /// All particles: fluid, wall and dummy.
+    Particles,
+    /// Fluid particles only. The walls' share of a small scene is large
+    /// (87 % of the 3D scene of 1e4 particles, 35 % at 1e6) and a wall
+    /// particle costs less than a fluid one, so scenes alike in their
+    /// fluid show how the step's cost grows with the work it does.
+    Fluid,
+}
+
 /// A dam-break case whose particle count is near `target`: a tank of
 /// 2m x m (x m) cells, water filling its left half to 90 % of the height.
 pub fn scene_case(dim: usize, target: usize) -> Case {
+    scene_case_by(dim, target, Count::Particles)
+}
+
+/// [`scene_case`] with `target` counting all particles or the fluid only.
+pub fn scene_case_by(dim: usize, target: usize, by: Count) -> Case {
     let dp = 0.01;
     let text = |m: usize| {
         let w = 2.0 * m as f64 * dp;
@@ -37,6 +54,9 @@ pub fn scene_case(dim: usize, target: usize) -> Case {
     let count = |m: usize| -> usize {
         let m = m as f64;
         let l = 4.0; // wall + dummy layers of the default case
+        if by == Count::Fluid {
+            return (0.9 * m.powi(dim as i32)) as usize;
+        }
         if dim == 2 {
             (0.9 * m * m + (2.0 * m + 2.0 * l) * (m + 2.0 * l) - 2.0 * m * m) as usize
         } else {
@@ -72,8 +92,8 @@ pub struct BenchRow {
 /// One scene in this process (its peak memory is this process's).
 /// `upper`: the PPE matrix stored as its upper triangle
 /// (`mps.ppe_upper_triangle`).
-pub fn bench_one<const D: usize>(target: usize, steps: usize, upper: bool) -> BenchRow {
-    let mut case = scene_case(D, target);
+pub fn bench_one<const D: usize>(target: usize, by: Count, steps: usize, upper: bool) -> BenchRow {
+    let mut case = scene_case_by(D, target, by);
     case.mps.ppe_upper_triangle = upper;
     crate::memory::reset_peak();
     let mut sim =
@@ -125,6 +145,7 @@ pub fn bench_one<const D: usize>(target: usize, steps: usize, upper: bool) -> Be
 fn scene_in_child(
     dim: usize,
     n: usize,
+    by: Count,
     steps: usize,
     threads: usize,
     upper: bool,
@@ -143,6 +164,7 @@ fn scene_in_child(
         ])
         .args(["--threads", &threads.to_string()])
         .args(upper.then_some("--ppe-upper-triangle"))
+        .args((by == Count::Fluid).then_some("--count-fluid"))
         .output()
         .ok()?;
     if !out.status.success() {
@@ -151,9 +173,11 @@ fn scene_in_child(
     serde_json::from_slice(&out.stdout).ok()
 }
 
-/// Runs the benchmark and prints a table (and JSON lines with `--json`).
+/// Runs the benchmark and prints a table, then per dimension how the cost
+/// of a step grows from the smallest scene to the largest.
 pub fn run(
     large: bool,
+    by: Count,
     steps: usize,
     dims: &[usize],
     threads: usize,
@@ -163,7 +187,12 @@ pub fn run(
     if large {
         sizes.push(1_000_000);
     }
-    println!("mps-fem bench: dam-break scenes, median of {steps} timed steps after 3 warm-up steps, {threads} threads");
+    let counted = match by {
+        Count::Particles => "particles",
+        Count::Fluid => "fluid particles",
+    };
+    println!("mps-fem bench: dam-break scenes of about 1e4, 1e5{} {counted}, median of {steps} timed steps after 3 warm-up steps, {threads} threads",
+        if large { ", 1e6" } else { "" });
     println!(
         "{:>3} {:>9} {:>8} {:>10} {:>12} {:>12} {:>7} {:>7} {:>7} {:>7} {:>7} {:>9} {:>9}",
         "dim",
@@ -183,11 +212,11 @@ pub fn run(
     let mut rows = Vec::new();
     for &d in dims {
         for &n in &sizes {
-            let r = scene_in_child(d, n, steps, threads, upper).unwrap_or_else(|| {
+            let r = scene_in_child(d, n, by, steps, threads, upper).unwrap_or_else(|| {
                 if d == 2 {
-                    bench_one::<2>(n, steps, upper)
+                    bench_one::<2>(n, by, steps, upper)
                 } else {
-                    bench_one::<3>(n, steps, upper)
+                    bench_one::<3>(n, by, steps, upper)
                 }
             });
             println!(
@@ -209,7 +238,31 @@ pub fn run(
             rows.push(r);
         }
     }
+    for &d in dims {
+        let mine: Vec<&BenchRow> = rows.iter().filter(|r| r.dim == d).collect();
+        if let (Some(a), Some(b)) = (mine.first(), mine.last()) {
+            if let Some((e, f)) = growth(a, b) {
+                println!(
+                    "{d}D cost per step from {} to {} particles ({} to {} fluid): grows as N^{e:.2} in all particles, N^{f:.2} in fluid particles",
+                    a.particles, b.particles, a.fluid, b.fluid
+                );
+            }
+        }
+    }
     rows
+}
+
+/// The exponents x and y of `cost ~ N^x` (all particles) and `cost ~
+/// N_fluid^y` between two scenes; None unless `b` is the larger.
+pub fn growth(a: &BenchRow, b: &BenchRow) -> Option<(f64, f64)> {
+    if b.particles <= a.particles || b.fluid <= a.fluid || a.seconds_per_step <= 0.0 {
+        return None;
+    }
+    let cost = (b.seconds_per_step / a.seconds_per_step).ln();
+    Some((
+        cost / (b.particles as f64 / a.particles as f64).ln(),
+        cost / (b.fluid as f64 / a.fluid as f64).ln(),
+    ))
 }
 
 /// Timings of one structural model: the factorisation once, then a step.
@@ -353,4 +406,62 @@ pub fn bench_structures(steps: usize) -> Vec<StructureBenchRow> {
         );
     }
     rows
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fluid_of(case: &Case) -> f64 {
+        let b = &case.fluid_blocks[0];
+        (0..case.simulation.dimension)
+            .map(|a| ((b.max[a] - b.min[a]) / case.dp()).round())
+            .product()
+    }
+
+    #[test]
+    fn scenes_sized_by_fluid_hold_about_that_much_fluid() {
+        for (dim, target) in [(2, 10_000), (3, 10_000), (3, 100_000)] {
+            let by_fluid = fluid_of(&scene_case_by(dim, target, Count::Fluid));
+            assert!(
+                by_fluid <= target as f64 && by_fluid > 0.85 * target as f64,
+                "{dim}D: {by_fluid} fluid for {target}"
+            );
+            // The same target over all particles holds much less fluid in
+            // 3D (the walls' share).
+            let by_all = fluid_of(&scene_case(dim, target));
+            assert!(by_all < by_fluid, "{dim}D: {by_all} >= {by_fluid}");
+        }
+    }
+
+    fn row(particles: usize, fluid: usize, s: f64) -> BenchRow {
+        BenchRow {
+            dim: 3,
+            particles,
+            fluid,
+            steps: 1,
+            seconds_per_step: s,
+            particle_steps_per_s: particles as f64 / s,
+            share_neighbours: 0.0,
+            share_ppe_assembly: 0.0,
+            share_ppe_solve: 0.0,
+            share_rest: 0.0,
+            mean_ppe_iterations: 0.0,
+            peak_bytes_per_particle: 0.0,
+            model_bytes_per_particle: 0.0,
+        }
+    }
+
+    #[test]
+    fn growth_exponents_of_cost_against_counts() {
+        // 100x the particles, 1000x the fluid, 100x the cost: N^1, N_f^(2/3).
+        let (x, y) = growth(&row(10_000, 1_000, 0.01), &row(1_000_000, 1_000_000, 1.0)).unwrap();
+        assert!(
+            (x - 1.0).abs() < 1e-12 && (y - 2.0 / 3.0).abs() < 1e-12,
+            "{x} {y}"
+        );
+        let (x, _) = growth(&row(10_000, 1_000, 0.01), &row(100_000, 10_000, 0.2)).unwrap();
+        assert!((x - 2f64.log10() - 1.0).abs() < 1e-12, "{x}");
+        assert!(growth(&row(10_000, 1_000, 0.01), &row(10_000, 1_000, 0.02)).is_none());
+    }
 }

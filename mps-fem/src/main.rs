@@ -123,6 +123,10 @@ enum Command {
         /// `mps.ppe_upper_triangle = true`): less memory, slower steps.
         #[arg(long)]
         ppe_upper_triangle: bool,
+        /// Size the scenes by their fluid particles (1e4, 1e5, 1e6 fluid)
+        /// instead of all particles: a small 3D scene is mostly walls.
+        #[arg(long)]
+        count_fluid: bool,
     },
 }
 
@@ -784,9 +788,16 @@ fn main() -> ExitCode {
             memory,
             scene,
             ppe_upper_triangle,
+            count_fluid,
         } => on_workers(threads, |threads| {
+            let by = if count_fluid {
+                mps_fem::bench::Count::Fluid
+            } else {
+                mps_fem::bench::Count::Particles
+            };
             bench(
                 large,
+                by,
                 steps,
                 &dims,
                 structures,
@@ -803,6 +814,7 @@ fn main() -> ExitCode {
 #[allow(clippy::too_many_arguments)]
 fn bench(
     large: bool,
+    by: mps_fem::bench::Count,
     steps: usize,
     dims: &[usize],
     structures: bool,
@@ -814,9 +826,9 @@ fn bench(
     match scene {
         Some([d, n]) => {
             let row = if *d == 2 {
-                mps_fem::bench::bench_one::<2>(*n, steps, upper)
+                mps_fem::bench::bench_one::<2>(*n, by, steps, upper)
             } else {
-                mps_fem::bench::bench_one::<3>(*n, steps, upper)
+                mps_fem::bench::bench_one::<3>(*n, by, steps, upper)
             };
             println!("{}", serde_json::to_string(&row).expect("a row serialises"));
         }
@@ -826,7 +838,7 @@ fn bench(
         }
         None => {
             if !structures && !memory {
-                mps_fem::bench::run(large, steps, dims, threads, upper);
+                mps_fem::bench::run(large, by, steps, dims, threads, upper);
             }
             if !memory {
                 mps_fem::bench::bench_structures(steps.max(20));
