@@ -77,15 +77,16 @@ fn moored_platform_floats_near_its_archimedes_draft_in_still_water() {
         100.0 * mean / THICKNESS
     );
     // ISSUE 5 TARGET MISSED: 2 % of the thickness is 0.16 mm, 0.064 dp.
-    // Measured at dp = 0.0025 (face_pressure, relaxation 0.1): the
-    // platform sinks by about 0.55 mm (0.2 dp) over the first 0.12 s and
-    // heaves slowly about its draft: worst 7.0 % of t (11.6 % of the
-    // draft), +5 % on average. Without face_pressure (Eq. 24 as printed)
-    // it sinks 1.4 mm: 17 % of t. The error is a fraction of dp, as on the
-    // floating box (cases/README.md). Kept as a regression guard:
+    // Measured at dp = 0.0025 (face_pressure, wall_pressure = "fluid",
+    // relaxation 0.1): the platform sinks by up to 0.2 mm over the first
+    // 0.04 s, comes back to its draft by 0.15 s and then rises slowly:
+    // worst 4.1 % of t (6.8 % of the draft), -1.1 % on average. With the
+    // wall rows' own PPE pressure it sank 0.55 mm: 7.0 %, +4.9 %; without
+    // face_pressure (Eq. 24 as printed) 17 % of t. Kept as a regression
+    // guard:
     assert!(
-        worst / THICKNESS < 0.10,
-        "draft off by {:.2} % of t (measured 7.0 %, target 2 %)",
+        worst / THICKNESS < 0.06,
+        "draft off by {:.2} % of t (measured 4.1 %, target 2 %)",
         100.0 * worst / THICKNESS
     );
 }
@@ -214,8 +215,8 @@ fn heave_decay_period_lies_in_the_added_mass_band() {
         a33 / (rho * b * d),
         t > t_lo && t < t_hi
     );
-    // Issue 5's band. Measured at dp = 0.01: 0.752 s (implied a33 =
-    // 1.81 rho B d). The period is fragile: the first three crossings come
+    // Issue 5's band. Measured at dp = 0.01: 0.775 s (implied a33 =
+    // 1.98 rho B d; 0.752 s on an earlier build). The period is fragile: the first three crossings come
     // from a heave of a few mm that the MPS pressure noise soon swamps. A
     // regrouping of the PPE's density term at rounding level gave 0.768 s,
     // an earlier build 0.797 s (just above the band), and the case with
@@ -223,7 +224,7 @@ fn heave_decay_period_lies_in_the_added_mass_band() {
     // bound): the band's upper end lies within that spread.
     assert!(
         t > t_lo && t < t_hi,
-        "heave period {t:.3} s outside {t_lo:.3} .. {t_hi:.3} s (measured 0.752 s)"
+        "heave period {t:.3} s outside {t_lo:.3} .. {t_hi:.3} s (measured 0.775 s)"
     );
 }
 

@@ -59,6 +59,13 @@ pub struct CouplingSection {
     /// The floating box at rest converges better with it off (README).
     #[serde(default)]
     pub face_pressure: bool,
+    /// Which pressure a wall particle of a body carries into the loads
+    /// (Eq. 24): "solver" (default: its own PPE pressure, as the paper)
+    /// or "fluid" (the fluid particles' beside it, carried to it
+    /// hydrostatically, after Adami et al. 2012; for thin floating bodies
+    /// whose wall rows read low, README).
+    #[serde(default)]
+    pub wall_pressure: WallPressure,
     /// Log a warning when the structure's speed grows by more than this
     /// factor from one structural step to the next (added-mass
     /// instability); 0 turns the check off.
@@ -80,6 +87,18 @@ pub struct CouplingSection {
     pub tolerance: f64,
 }
 
+/// The pressure of a body's wall particle in its loads (`coupling.wall_pressure`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum WallPressure {
+    /// Its own pressure from the PPE (Eq. 24 as printed).
+    #[default]
+    Solver,
+    /// The Eq. 3-weighted mean of the fluid particles within re, carried
+    /// hydrostatically from their weighted centre to the wall particle.
+    Fluid,
+}
+
 fn tolerance_default() -> f64 {
     1e-3
 }
@@ -97,6 +116,7 @@ impl Default for CouplingSection {
         CouplingSection {
             substeps: 1,
             face_pressure: false,
+            wall_pressure: WallPressure::Solver,
             growth_warning: growth_default(),
             relaxation: 1.0,
             iterations: 1,

@@ -19,7 +19,7 @@
 //! 19-20) and move with the rigid kinematics.
 
 use crate::body::{Body, ElasticModel};
-use crate::case::{BodyKind, BodySpec, CaseError};
+use crate::case::{BodyKind, BodySpec, CaseError, WallPressure};
 use crate::domain::Partition;
 use crate::fluid::Fluid;
 use crate::hexahedron::shape_functions;
@@ -96,6 +96,7 @@ pub struct Coupling {
     /// Fluid steps per structural step (k).
     pub substeps: usize,
     pub face_pressure: bool,
+    pub wall_pressure: WallPressure,
     pub growth_warning: f64,
     /// Under-relaxation of the fluid loads, 1 = none (see [`fluid_loads`]);
     /// with sub-iterations, Aitken's first factor.
@@ -121,6 +122,7 @@ impl Coupling {
         Coupling {
             substeps: s.substeps.max(1),
             face_pressure: s.face_pressure,
+            wall_pressure: s.wall_pressure,
             growth_warning: s.growth_warning,
             relaxation: s.relaxation,
             iterations: s.iterations.max(1),
@@ -844,9 +846,42 @@ fn owned_pressure<const D: usize>(fluid: &Fluid<D>, part: &dyn Partition<D>, id:
     }
 }
 
-/// Adds the fluid step's wall pressures to each body's sums (Eq. 23).
+/// The pressure at wall particle `id` from the fluid beside it, after
+/// Adami, Hu & Adams (2012): the Eq. 3-weighted mean of the fluid
+/// particles' pressures within re, carried hydrostatically from their
+/// weighted centre to the wall particle, `p_w = p_mean + rho g . (r_w -
+/// r_mean)`; 0 where no fluid particle is near or the rank does not own it.
+fn fluid_side_pressure<const D: usize>(fluid: &Fluid<D>, part: &dyn Partition<D>, id: u32) -> f64 {
+    let Some(k) = fluid.local_index(id).filter(|&k| part.owned(k)) else {
+        return 0.0;
+    };
+    let p = &fluid.particles;
+    let x = p.pos[k];
+    let avg = crate::probes::kernel_average::<D, 4>(
+        &fluid.grid,
+        &p.pos,
+        &x,
+        fluid.ops.re,
+        |j| p.kind[j] == crate::particles::Kind::Fluid,
+        |j| {
+            let mut v = [p.pressure[j], 0.0, 0.0, 0.0];
+            for a in 0..D {
+                v[1 + a] = p.pos[j][a];
+            }
+            v
+        },
+    );
+    let Some(v) = avg else { return 0.0 };
+    let mut gh = 0.0;
+    for a in 0..D {
+        gh += fluid.params.gravity[a] * (x[a] - v[1 + a]);
+    }
+    (v[0] + fluid.params.density * gh).max(0.0)
+}
+
+/// Adds the fluid step's wall pressures (their own, `WallPressure::Solver`) to each body's sums (Eq. 23).
 pub fn accumulate<const D: usize>(fluid: &Fluid<D>, bodies: &mut [Body]) {
-    accumulate_in(fluid, bodies, &OneRank)
+    accumulate_in(fluid, bodies, &OneRank, WallPressure::Solver)
 }
 
 /// [`accumulate`] on the ranks of a decomposed run (collective): the wall
@@ -856,12 +891,16 @@ pub fn accumulate_in<const D: usize>(
     fluid: &Fluid<D>,
     bodies: &mut [Body],
     part: &dyn Partition<D>,
+    wall_pressure: WallPressure,
 ) {
     let mut p: Vec<f64> = bodies
         .iter()
         .filter_map(|b| b.boundary.as_ref())
         .flat_map(|bd| bd.particles.iter().filter(|bp| bp.wall))
-        .map(|bp| owned_pressure(fluid, part, bp.id))
+        .map(|bp| match wall_pressure {
+            WallPressure::Solver => owned_pressure(fluid, part, bp.id),
+            WallPressure::Fluid => fluid_side_pressure(fluid, part, bp.id),
+        })
         .collect();
     part.sum(&mut p);
     let mut p = p.into_iter();
@@ -1270,5 +1309,59 @@ mod tests {
         assert_eq!(nearest_face([4, 2, 2], [5, 5, 5], 3), (0, false));
         assert_eq!(nearest_face([2, 1, 3], [5, 5, 5], 3), (2, false));
         assert_eq!(nearest_face([2, 1, 2], [5, 5, 5], 3), (1, true));
+    }
+
+    /// The fluid-side wall pressure (`wall_pressure = "fluid"`) of a box
+    /// floating in still water whose fluid holds the hydrostatic field
+    /// p = rho g (H - y): the weighted mean of a linear field is its value
+    /// at the weighted centre, so the carry gives the field at each wetted
+    /// wall particle exactly (to rounding: 1e-9 relative), and 0 above
+    /// the water, where no fluid particle is within re.
+    #[test]
+    fn fluid_side_pressure_reproduces_a_hydrostatic_field_at_the_wall() {
+        let text = "[simulation]\ndimension = 2\ndp = 0.01\nend_time = 0.1\ndt = 1e-3\noutput_interval = 0.1\n\
+            [tank]\nmin = [0.0, 0.0]\nmax = [0.6, 0.4]\n\
+            [[fluid_blocks]]\nmin = [0.0, 0.0]\nmax = [0.6, 0.2]\n\
+            [coupling]\nwall_pressure = \"fluid\"\n\
+            [[bodies]]\nname = \"box\"\nkind = \"rigid\"\nposition = [0.3, 0.2]\nmass = 10.0\n\
+            inertia = [0.04]\nboundary = { size = [0.2, 0.1] }\n";
+        let case = crate::case::Case::parse(text, std::path::Path::new("<test>")).unwrap();
+        assert_eq!(case.coupling.wall_pressure, WallPressure::Fluid);
+        let mut sim =
+            crate::state::Simulation::<2>::from_case(&case, std::path::Path::new("<test>"))
+                .unwrap();
+        // One step builds the search grid (after a step, as in a run).
+        sim.advance().unwrap();
+        let (rho, g, h) = (1000.0, 9.81, 0.2);
+        {
+            let f = sim.fluid_mut();
+            for k in 0..f.particles.len() {
+                f.particles.pressure[k] = rho * g * (h - f.particles.pos[k][1]);
+            }
+        }
+        let f = sim.fluid();
+        let bd = sim.bodies[0].boundary.as_ref().unwrap();
+        let (mut wet, mut dry) = (0, 0);
+        for bp in bd.particles.iter().filter(|b| b.wall) {
+            let k = f.local_index(bp.id).unwrap();
+            let y = f.particles.pos[k][1];
+            let p = fluid_side_pressure(f, &OneRank, bp.id);
+            let near_fluid = (0..f.particles.len()).any(|j| {
+                f.particles.kind[j] == crate::particles::Kind::Fluid
+                    && (f.particles.pos[j] - f.particles.pos[k]).norm() < f.ops.re
+            });
+            if near_fluid && y < h {
+                let exact = rho * g * (h - y);
+                assert!(
+                    (p - exact).abs() <= 1e-9 * rho * g * h,
+                    "y {y}: {p} vs {exact}"
+                );
+                wet += 1;
+            } else if !near_fluid {
+                assert_eq!(p, 0.0);
+                dry += 1;
+            }
+        }
+        assert!(wet >= 20 && dry >= 10, "wet {wet}, dry {dry}");
     }
 }

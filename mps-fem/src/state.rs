@@ -438,7 +438,7 @@ impl<const D: usize> Simulation<D> {
                     return Err(e);
                 }
             };
-            coupling::accumulate_in(&fluid, &mut bodies, part);
+            coupling::accumulate_in(&fluid, &mut bodies, part, self.coupling.wall_pressure);
             let mut r = Vec::new();
             let (mut rn, mut fnorm) = (0.0, 0.0);
             let mut measured = Vec::new();
@@ -503,7 +503,7 @@ impl<const D: usize> Simulation<D> {
             Some(s) => s,
             None => &mut one,
         };
-        coupling::accumulate_in(fluid, &mut self.bodies, part);
+        coupling::accumulate_in(fluid, &mut self.bodies, part, self.coupling.wall_pressure);
         let c = &mut self.coupling;
         c.count += 1;
         c.elapsed += dt;
