@@ -63,7 +63,7 @@ pub struct CouplingSection {
     /// (Eq. 24): "solver" (default: its own PPE pressure, as the paper)
     /// or "fluid" (the fluid particles' beside it, carried to it
     /// hydrostatically, after Adami et al. 2012; for thin floating bodies
-    /// whose wall rows read low, README).
+    /// whose wall rows read low; noisy where a face is splashed, README).
     #[serde(default)]
     pub wall_pressure: WallPressure,
     /// Log a warning when the structure's speed grows by more than this
