@@ -375,8 +375,9 @@ impl NeighbourList {
             .zip(self.cell.par_chunks_mut(CHUNK))
             .enumerate()
             .for_each_init(
-                || (Vec::new(), Vec::new()),
-                |(list, far): &mut (Vec<O>, Vec<O>), (c, ((dst, start), cells))| {
+                || (Vec::new(), Vec::new(), Vec::new(), Vec::new()),
+                |(list, far, near, far_row): &mut (Vec<O>, Vec<O>, Vec<O>, Vec<O>),
+                 (c, ((dst, start), cells))| {
                     list.clear();
                     for (o, i) in (c * CHUNK..((c + 1) * CHUNK).min(n)).enumerate() {
                         start[o] = list.len() as u32;
@@ -399,6 +400,14 @@ impl NeighbourList {
                         for (q, s) in grid.stencil.iter().enumerate() {
                             let cc = (cell as isize + s) as usize;
                             let (a, b) = (grid.cell_start[cc - 1], grid.cell_start[cc + 2]);
+                            // Branch-free: each candidate is written to
+                            // both scratch rows and kept by advancing their
+                            // ends (the hits are too irregular to predict).
+                            let len = (b - a) as usize;
+                            if near.len() < len {
+                                near.resize(len, O::default());
+                                far_row.resize(len, O::default());
+                            }
                             let (mut nn, mut nf) = (0usize, 0usize);
                             for k in a..b {
                                 let j = if SORTED {
@@ -407,18 +416,17 @@ impl NeighbourList {
                                     grid.order[k as usize] as usize
                                 };
                                 let r2 = (pos[j] - pi).norm_squared();
-                                if j != i && r2 < r2max {
-                                    let off =
-                                        O::from_usize(if ABSOLUTE { j } else { (k - a) as usize });
-                                    if r2 < r2near {
-                                        list.push(off);
-                                        nn += 1;
-                                    } else {
-                                        far.push(off);
-                                        nf += 1;
-                                    }
-                                }
+                                let inside = (j != i) & (r2 < r2max);
+                                let is_near = inside & (r2 < r2near);
+                                let off =
+                                    O::from_usize(if ABSOLUTE { j } else { (k - a) as usize });
+                                near[nn] = off;
+                                far_row[nf] = off;
+                                nn += usize::from(is_near);
+                                nf += usize::from(inside & !is_near);
                             }
+                            list.extend_from_slice(&near[..nn]);
+                            far.extend_from_slice(&far_row[..nf]);
                             if ABSOLUTE {
                                 (tn, tf) = (tn + nn, tf + nf);
                             } else {
