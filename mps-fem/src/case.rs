@@ -66,6 +66,13 @@ pub struct CouplingSection {
     /// whose wall rows read low; noisy where a face is splashed, README).
     #[serde(default)]
     pub wall_pressure: WallPressure,
+    /// On: each body wall particle's PPE row is one-sided, leaving out
+    /// what lies behind its face (the other face of a thin body and the
+    /// void beyond it; `pressure::WallFace`), as on a wall with full dummy
+    /// layers. Off: a body thinner than its wall row and
+    /// ceil(re_laplacian) layers reads low (README).
+    #[serde(default)]
+    pub one_sided_walls: bool,
     /// Log a warning when the structure's speed grows by more than this
     /// factor from one structural step to the next (added-mass
     /// instability); 0 turns the check off.
@@ -117,6 +124,7 @@ impl Default for CouplingSection {
             substeps: 1,
             face_pressure: false,
             wall_pressure: WallPressure::Solver,
+            one_sided_walls: false,
             growth_warning: growth_default(),
             relaxation: 1.0,
             iterations: 1,

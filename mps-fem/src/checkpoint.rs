@@ -644,6 +644,7 @@ pub fn restore<const D: usize>(
             body.len() - at
         ));
     }
+    sim.turn_faces();
     Ok(h)
 }
 

@@ -1164,6 +1164,24 @@ pub fn fluid_loads(
     apply_loads(body, loads)
 }
 
+/// Puts a body's wall particles on one-sided faces (`coupling.one_sided_walls`,
+/// [`crate::pressure::WallFace`]) along their current outward normals.
+pub fn set_faces<const D: usize>(fluid: &mut Fluid<D>, body: &Body) {
+    let Some(bd) = &body.boundary else {
+        return;
+    };
+    let u = body.elastic.as_ref().map(|e| e.displacement());
+    for bp in bd.particles.iter().filter(|b| b.wall) {
+        let (_, rot, _) = placement(body, bp, u.as_deref());
+        let n = -(rot * bp.normal);
+        let n = from3::<D>(&n);
+        let norm = n.norm();
+        if norm > 0.0 {
+            fluid.set_face(bp.id, n / norm);
+        }
+    }
+}
+
 /// Moves a body's boundary particles to its new state; velocities are the
 /// rigid kinematics (rigid bodies) or the displacement over the structural
 /// step `dt` (beams, solids). Returns the largest speed.
@@ -1198,6 +1216,9 @@ pub fn move_boundary_in<const D: usize>(
         fluid.particles.pos[k] = from3::<D>(&x);
         fluid.particles.vel[k] = from3::<D>(&v);
         vmax = vmax.max(v.norm());
+    }
+    if fluid.has_faces() {
+        set_faces(fluid, body);
     }
     let mut m = [vmax];
     part.max(&mut m);

@@ -8,7 +8,7 @@ use crate::domain::{Partition, Refresh};
 use crate::neighbours::{Grid, NeighbourList};
 use crate::operators::Operators;
 use crate::particles::{Kind, Particles, NO_WALL};
-use crate::pressure::{OneRank, Ppe, PpeSolver, SolveReport, NOT_UNKNOWN};
+use crate::pressure::{OneRank, Ppe, PpeSolver, SolveReport, WallFace, NOT_UNKNOWN};
 use crate::reduce;
 use crate::surface;
 use crate::vector::Vector;
@@ -221,6 +221,9 @@ pub struct Fluid<const D: usize> {
     ghost_of: Vec<(Vector<D>, surface::Ghost)>,
     /// Walls out of the PPE this step ([`surface::dry_walls`]).
     dry: Vec<bool>,
+    /// The one-sided faces of bodies' wall particles by particle id
+    /// (`coupling.one_sided_walls`; empty: off): [`Fluid::set_face`].
+    faces: Vec<Option<WallFace<D>>>,
     have_list: bool,
     /// The positions of the last neighbour search (checkpoints rebuild
     /// the list from them).
@@ -242,6 +245,7 @@ impl<const D: usize> Fluid<D> {
         let mut ppe = Ppe::default();
         ppe.solver = params.ppe_solver;
         ppe.upper = params.ppe_upper_triangle;
+        ppe.face_depth = 0.5 * params.l0;
         // Finest multigrid aggregates of 2 x 2 (x 2) particles.
         ppe.aggregate_size = 2.0 * params.l0;
         if params.void_dirichlet {
@@ -268,9 +272,33 @@ impl<const D: usize> Fluid<D> {
             near_surface: Vec::new(),
             ghost_of: Vec::new(),
             dry: Vec::new(),
+            faces: Vec::new(),
             have_list: false,
             search_pos: Vec::new(),
         }
+    }
+
+    /// Puts the wall particle with id `id` on a one-sided face of outward
+    /// unit normal `normal` (see [`WallFace`]): its PPE row leaves out
+    /// what lies behind the face.
+    pub fn set_face(&mut self, id: u32, normal: Vector<D>) {
+        let behind = crate::kernel::weight_behind(
+            D,
+            self.params.l0,
+            self.ops.re_lap,
+            normal.as_slice(),
+            self.ppe.face_depth,
+        );
+        let k = id as usize;
+        if self.faces.len() <= k {
+            self.faces.resize(k + 1, None);
+        }
+        self.faces[k] = Some(WallFace { normal, behind });
+    }
+
+    /// Whether any wall particle is on a one-sided face.
+    pub fn has_faces(&self) -> bool {
+        !self.faces.is_empty()
     }
 
     /// Current array index of the particle with stable id `id` (valid after
@@ -558,6 +586,7 @@ impl<const D: usize> Fluid<D> {
             let ghost = prm.free_surface == FreeSurface::Ghost;
             let ghost_of = &self.ghost_of;
             let dry = &self.dry;
+            let faces = &self.faces;
             self.ppe.assemble_rows(
                 &p.pos,
                 nl,
@@ -580,6 +609,7 @@ impl<const D: usize> Fluid<D> {
                 },
                 |i| p.pressure[i],
                 |i| ghost_of[i].1.laplacian,
+                |i| faces.get(p.id[i] as usize).copied().flatten(),
             );
         }
         self.times.ppe_assembly += t_asm.elapsed().as_secs_f64();

@@ -49,6 +49,29 @@ pub(crate) fn for_each_offset(dim: usize, reach: i64, mut f: impl FnMut(&[i64]))
     }
 }
 
+/// The kernel weight (Eq. 3, radius `re`) of the lattice points behind a
+/// wall particle's face: the sum over the offsets `k l0` with
+/// `k l0 . n < -depth` (`n` the face's outward unit normal, first `dim`
+/// components used). A body's wall row on a one-sided face has no
+/// neighbours there, by design: its void term counts only the weight
+/// missing in front.
+pub fn weight_behind(dim: usize, l0: f64, re: f64, n: &[f64], depth: f64) -> f64 {
+    let reach = (re / l0).ceil() as i64 + 1;
+    let mut sum = 0.0;
+    for_each_offset(dim, reach, |k| {
+        let along: f64 = k.iter().zip(n).map(|(&c, &m)| c as f64 * l0 * m).sum();
+        if along < -depth {
+            let r = k
+                .iter()
+                .map(|&c| (c as f64 * l0).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            sum += weight(r, re);
+        }
+    });
+    sum
+}
+
 impl LatticeConstants {
     /// Direct sums over the lattice; `re` and `re_lap` are absolute radii (m).
     pub fn new(dim: usize, l0: f64, re: f64, re_lap: f64) -> Self {
@@ -111,6 +134,27 @@ mod tests {
         // |F|0: missing (0,1), (+-1,1), (0,2) from a full lattice.
         let fy = w(1.0) + 2.0 * w(2f64.sqrt()) / 2f64.sqrt() + w(2.0);
         assert!((c.f0 - 2.0 * fy / n0).abs() < 1e-12);
+    }
+
+    /// Behind a face at depth l0 / 2 lies the half lattice below the
+    /// point's own layer: on an axis the sum is (n0 - own layer) / 2, by
+    /// symmetry; a diagonal normal's half excludes the points on the
+    /// plane through the point, so it is smaller than n0 / 2.
+    #[test]
+    fn weight_behind_an_axis_face_is_half_the_lattice_off_its_layer() {
+        let l0 = 0.5;
+        let re = 3.1 * l0;
+        let c = LatticeConstants::new(2, l0, re, re);
+        let layer: f64 = (1..4).map(|i| 2.0 * weight(i as f64 * l0, re)).sum();
+        for n in [[0.0, -1.0], [1.0, 0.0]] {
+            let b = weight_behind(2, l0, re, &n, 0.5 * l0);
+            assert!((b - 0.5 * (c.n0 - layer)).abs() < 1e-12, "{b}");
+        }
+        let s = 0.5f64.sqrt();
+        let d = weight_behind(2, l0, re, &[s, s], 0.5 * l0);
+        assert!(d < 0.5 * c.n0 && d > 0.25 * c.n0, "{d}");
+        // Nothing lies behind a face deeper than the radius.
+        assert_eq!(weight_behind(2, l0, re, &[0.0, 1.0], re), 0.0);
     }
 
     #[test]

@@ -202,6 +202,10 @@ pub struct Ppe {
     /// [`Ppe::assemble_rows`]'s `ghost_term` gives each row their term,
     /// and `void_n0`'s term is then its lower bound.
     pub surface_ghosts: bool,
+    /// Depth (m) behind a [`WallFace`] beyond which its row has no
+    /// neighbours (half a spacing: the own layer is in front, the next
+    /// one behind).
+    pub face_depth: f64,
     /// Edge of the finest multigrid aggregates (m); 0 estimates it as twice
     /// the mean nearest-neighbour distance.
     pub aggregate_size: f64,
@@ -221,6 +225,22 @@ pub struct Ppe {
     z: Vec<f64>,
     p: Vec<f64>,
     q: Vec<f64>,
+}
+
+/// A body's wall particle on a one-sided face (`coupling.one_sided_walls`):
+/// its outward unit normal and the full lattice's Laplacian weight behind
+/// its face ([`crate::kernel::weight_behind`] at [`Ppe::face_depth`]).
+/// A thin body's wall rows would otherwise see through it: the bottom row
+/// of a platform three particles thick has the top row (at p = 0 in air)
+/// and the void above within its Laplacian radius, which pull its
+/// pressure, and the buoyancy, towards zero. Two faces' particles each
+/// behind the other's face (or either behind the other's) are out of each
+/// other's rows (the matrix stays symmetric); the void term counts only
+/// the weight missing in front, as on a wall with full dummy layers.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WallFace<const D: usize> {
+    pub normal: Vector<D>,
+    pub behind: f64,
 }
 
 /// Where a CG stops: `|r| <= tol |b|` (`bnorm` = |b|) or `max_iter`.
@@ -266,7 +286,8 @@ impl Ppe {
     /// right-hand side of the scaled equation and `guess(i)` the warm start.
     /// With [`Ppe::surface_ghosts`], `ghost_term(i)` is the weight the
     /// ghosts add to row i's diagonal (the table's coefficient, 0 far from
-    /// a surface); without, it is not called.
+    /// a surface); without, it is not called. `face_of(i)` is particle i's
+    /// [`WallFace`], if it is on one.
     #[allow(clippy::too_many_arguments)]
     pub fn assemble_rows<const D: usize>(
         &mut self,
@@ -279,6 +300,7 @@ impl Ppe {
         rhs_of: impl Fn(usize) -> f64 + Sync,
         guess: impl Fn(usize) -> f64 + Sync,
         ghost_term: impl Fn(usize) -> f64 + Sync,
+        face_of: impl Fn(usize) -> Option<WallFace<D>> + Sync,
     ) {
         let n = pos.len();
         self.unknown.clear();
@@ -361,6 +383,7 @@ impl Ppe {
         }
         let void_n0 = self.void_n0;
         let surface_ghosts = self.surface_ghosts;
+        let depth = self.face_depth;
         let fill = |k: usize,
                     cols: &mut [u32],
                     vals: &mut [Entry],
@@ -372,13 +395,27 @@ impl Ppe {
             let mut d = 0.0;
             let mut slot = 1;
             let mut rmin = f64::INFINITY;
-            // Weight of every neighbour, dummies included, for the void term.
+            // Weight of every neighbour, dummies included, for the void term
+            // (on a face, of those in front of it).
             let mut d_all = 0.0;
+            let face = face_of(i);
             for &j in nl.decode(i, buf) {
                 let j = j as usize;
-                let r = (pos[j] - pi).norm();
+                let dx = pos[j] - pi;
+                let r = dx.norm();
                 let w = weight(r, re_lap);
-                d_all += w;
+                if let Some(f) = &face {
+                    let back = dx.dot(&f.normal) < -depth;
+                    if !back {
+                        d_all += w;
+                    }
+                    let hidden = face_of(j).is_some_and(|g| back || dx.dot(&g.normal) > depth);
+                    if hidden {
+                        continue;
+                    }
+                } else {
+                    d_all += w;
+                }
                 if !in_laplacian(j) {
                     continue;
                 }
@@ -396,13 +433,14 @@ impl Ppe {
                 cols[s] = k as u32;
                 vals[s] = 0.0;
             }
+            let behind = face.map_or(0.0, |f| f.behind);
             if surface_ghosts {
                 // Ghosts lie beyond the surface (p_v <= 0): never less than
                 // the void at p = 0, which a droplet's or a filament's
                 // symmetric gaps (|m| ~ 0) would otherwise lose.
-                d += ghost_term(i).max(void_n0 - d_all).max(0.0);
+                d += ghost_term(i).max(void_n0 - behind - d_all).max(0.0);
             } else if void_n0 > 0.0 {
-                d += (void_n0 - d_all).max(0.0);
+                d += (void_n0 - behind - d_all).max(0.0);
             }
             cols[0] = k as u32;
             vals[0] = d as Entry;
@@ -995,6 +1033,7 @@ mod tests {
                     let m = crate::surface::missing_moment(i, &pos, &nl, re);
                     table.coefficients(m.norm()).laplacian
                 },
+                |_| None,
             );
             ppe.diag[ppe.unknown[i] as usize]
         };
@@ -1018,6 +1057,108 @@ mod tests {
         assert!((diag_of(true, true, top) - present - ghost).abs() < tol);
         assert!((diag_of(true, true, centre) - n0).abs() < tol);
         assert_eq!(diag_of(true, true, lone), n0);
+    }
+
+    /// One-sided wall faces ([`WallFace`]): a plate three rows thick (rows
+    /// 0-2 of a unit lattice, the middle row dummies out of the
+    /// Laplacian) with fluid below and air above, radius 4. With faces,
+    /// the bottom row's PPE row has no entry in the top row and the
+    /// diagonal of a wall row of a thick wall (dummy rows filling the
+    /// radius above it); without, its diagonal carries the top row's
+    /// weight and the void above. The matrix stays symmetric. The sums
+    /// are the same terms in another order: tolerance 1e-12 relative.
+    #[test]
+    fn one_sided_faces_keep_a_thin_plate_s_faces_apart() {
+        let (re, nx) = (4.0, 21i64);
+        let n0: f64 = {
+            let mut s = 0.0;
+            crate::kernel::for_each_offset(2, 5, |k| {
+                s += weight(((k[0] * k[0] + k[1] * k[1]) as f64).sqrt(), re)
+            });
+            s
+        };
+        // (ppe, position of each particle, its row, the top row's unknowns)
+        let build = |top: i64, faces: bool| {
+            let mut pos = Vec::new();
+            let mut row = Vec::new();
+            for iy in -6..=top {
+                for ix in 0..nx {
+                    pos.push(Vector::<2>::new(ix as f64, iy as f64));
+                    row.push(iy);
+                }
+            }
+            let mut g = Grid::new(
+                Vector::<2>::new(-1.0, -7.0),
+                Vector::<2>::new(nx as f64, top as f64 + 1.0),
+                re,
+            );
+            g.build(&pos).unwrap();
+            let mut nl = NeighbourList::default();
+            nl.build(&g, &pos, re);
+            let dummy = |i: usize| row[i] > 0 && (row[i] < top || top > 2);
+            let face = |i: usize| {
+                let n = match row[i] {
+                    0 => -1.0,
+                    r if r == top && !dummy(i) => 1.0,
+                    _ => return None,
+                };
+                let normal = Vector::<2>::new(0.0, n);
+                let behind = crate::kernel::weight_behind(2, 1.0, re, normal.as_slice(), 0.5);
+                faces.then_some(WallFace { normal, behind })
+            };
+            let mut ppe = Ppe {
+                void_n0: n0,
+                face_depth: 0.5,
+                ..Ppe::default()
+            };
+            ppe.assemble_rows(
+                &pos,
+                &nl,
+                re,
+                |i| !dummy(i),
+                |_| true,
+                |i| !dummy(i),
+                |_| 1.0,
+                |_| 0.0,
+                |_| 0.0,
+                face,
+            );
+            let centre = (6 * nx + nx / 2) as usize;
+            (ppe, row, centre)
+        };
+        let diag = |(ppe, _, c): &(Ppe, Vec<i64>, usize)| ppe.diag[ppe.unknown[*c] as usize];
+        let thick = build(6, false);
+        let thin_faces = build(2, true);
+        let thin = build(2, false);
+        let d0 = diag(&thick);
+        assert!(
+            (diag(&thin_faces) - d0).abs() < 1e-12 * d0,
+            "{} vs {d0}",
+            diag(&thin_faces)
+        );
+        assert!(diag(&thin) > 1.05 * d0, "{} vs {d0}", diag(&thin));
+        let (ppe, row, c) = &thin_faces;
+        let k = ppe.unknown[*c] as usize;
+        let (a, b) = (ppe.row_start[k] as usize, ppe.row_start[k + 1] as usize);
+        let sees_top = (a..b)
+            .filter(|&s| ppe.val[s] != 0.0)
+            .any(|s| row[ppe.particle[ppe.col[s] as usize] as usize] == 2);
+        assert!(!sees_top, "the bottom row sees the top row");
+        let mut entries = std::collections::HashMap::new();
+        for k in 0..ppe.rows {
+            for s in ppe.row_start[k] as usize..ppe.row_start[k + 1] as usize {
+                if ppe.val[s] != 0.0 && ppe.col[s] as usize != k {
+                    entries.insert((k, ppe.col[s] as usize), ppe.val[s]);
+                }
+            }
+        }
+        for (&(k, l), v) in &entries {
+            assert_eq!(
+                entries.get(&(l, k)),
+                Some(v),
+                "a_{k}{l} without its transpose"
+            );
+        }
     }
 
     use crate::neighbours::Grid;
@@ -1072,6 +1213,7 @@ mod tests {
             |i| 1.0 + ((i % n) as f64 * 0.3).sin(),
             |_| 0.0,
             |_| 0.0,
+            |_| None,
         );
         ppe
     }
@@ -1256,6 +1398,7 @@ mod tests {
                 |_| 1.0,
                 |_| 0.0,
                 |_| 0.0,
+                |_| None,
             );
             let rep = ppe.solve(1e-12, 1000);
             assert!(rep.converged, "{rep:?}");

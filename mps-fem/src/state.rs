@@ -125,6 +125,11 @@ impl<const D: usize> Simulation<D> {
         let mut warnings = Vec::new();
         if let Some(f) = &mut fluid {
             warnings = coupling::attach(f, &mut bodies, &case.bodies, case.dp(), path)?;
+            if case.coupling.one_sided_walls {
+                for b in &bodies {
+                    coupling::set_faces(f, b);
+                }
+            }
         }
         let cp = &case.coupling;
         let wave_maker = case.wave_maker.as_ref().and_then(|w| {
@@ -253,6 +258,18 @@ impl<const D: usize> Simulation<D> {
         let mut fluid = Fluid::new(scene.particles, params, re, re_lap, scene.lo, scene.hi);
         fluid.damping = crate::damping::zones_of(&case.damping_zones);
         Ok((fluid, control, dt, speed_estimate))
+    }
+
+    /// Turns the one-sided wall faces with the bodies' state (after a
+    /// restore; the steps turn them as the bodies move).
+    pub(crate) fn turn_faces(&mut self) {
+        if let Some(f) = &mut self.fluid {
+            if f.has_faces() {
+                for b in &self.bodies {
+                    coupling::set_faces(f, b);
+                }
+            }
+        }
     }
 
     /// The fluid of a case that has one (bench scenes, tests).
@@ -714,6 +731,7 @@ impl<const D: usize> Simulation<D> {
         fluid.particles = domain::whole_of(&parts);
         slabs.split(&mut fluid.particles);
         fluid.invalidate();
+        self.turn_faces();
         Ok(())
     }
 
