@@ -78,7 +78,7 @@ fn moored_platform_floats_near_its_archimedes_draft_in_still_water() {
     );
     // ISSUE 5 TARGET MISSED: 2 % of the thickness is 0.16 mm, 0.064 dp.
     // Measured at dp = 0.0025 (face_pressure, relaxation 0.1,
-    // one_sided_walls): worst 6.3 % of t, +3.7 % on average; with
+    // one_sided_walls): worst 5.4 % of t, +3.3 % on average; with
     // two-sided wall rows the platform sank by about 0.55 mm (0.2 dp)
     // over the first 0.12 s and heaved slowly about its draft: worst
     // 7.0 % of t (11.6 % of the draft), +5 % on average. Without face_pressure (Eq. 24 as printed)
@@ -86,7 +86,7 @@ fn moored_platform_floats_near_its_archimedes_draft_in_still_water() {
     // floating box (cases/README.md). Kept as a regression guard:
     assert!(
         worst / THICKNESS < 0.10,
-        "draft off by {:.2} % of t (measured 6.3 %, target 2 %)",
+        "draft off by {:.2} % of t (measured 5.4 %, target 2 %)",
         100.0 * worst / THICKNESS
     );
 }

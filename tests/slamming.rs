@@ -130,7 +130,8 @@ fn panel_3ms_wets_p3_late_and_peaks_near_the_paper_at_a_coarse_dp() {
     let (err, t) = panel_error(dir.path());
     // Wetted after the rigid wedge's 9.1 ms, within 1.5 ms of the paper's.
     assert!((t - 0.013).abs() < 0.0015, "peak at {t} s");
-    // ISSUE 5 TOLERANCE (20 %) MISSED at this coarse dp: +21 % measured
-    // (-18 % at the default dp 0.003, the ignored test above). A guard:
+    // ISSUE 5 TOLERANCE (20 %) at this coarse dp: -19.3 % measured on
+    // 2026-12-24 (+21 % on older code; +3.0 % at the default dp 0.003,
+    // the ignored test above). A guard on that spread:
     assert!(err.abs() < 0.3, "{:+.1} %", 100.0 * err);
 }

@@ -233,10 +233,11 @@ pub struct Ppe {
 /// A thin body's wall rows would otherwise see through it: the bottom row
 /// of a platform three particles thick has the top row (at p = 0 in air)
 /// and the void above within its Laplacian radius, which pull its
-/// pressure, and the buoyancy, towards zero. Two faces' particles each
-/// behind the other's face (or either behind the other's) are out of each
-/// other's rows (the matrix stays symmetric); the void term counts only
-/// the weight missing in front, as on a wall with full dummy layers.
+/// pressure, and the buoyancy, towards zero. Two particles of opposed
+/// faces (n_i . n_j < 0), either behind the other's face, are out of each
+/// other's rows (the matrix stays symmetric; a corner's two faces, at
+/// right angles, still see each other); the void term counts only the
+/// weight missing in front, as on a wall with full dummy layers.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct WallFace<const D: usize> {
     pub normal: Vector<D>,
@@ -409,7 +410,9 @@ impl Ppe {
                     if !back {
                         d_all += w;
                     }
-                    let hidden = face_of(j).is_some_and(|g| back || dx.dot(&g.normal) > depth);
+                    let hidden = face_of(j).is_some_and(|g| {
+                        f.normal.dot(&g.normal) < 0.0 && (back || dx.dot(&g.normal) > depth)
+                    });
                     if hidden {
                         continue;
                     }
