@@ -1080,7 +1080,7 @@ mod tests {
             });
             s
         };
-        // (ppe, position of each particle, its row, the top row's unknowns)
+        // (the system, each particle's lattice row, the bottom row's centre)
         let build = |top: i64, faces: bool| {
             let mut pos = Vec::new();
             let mut row = Vec::new();
