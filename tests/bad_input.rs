@@ -331,6 +331,15 @@ fn a_pressure_probe_named_like_another_probe_is_refused() {
 }
 
 #[test]
+fn a_negative_added_mass_is_refused_naming_the_body() {
+    refused(
+        &floating("added_mass = -2.0", ""),
+        "bodies[0].added_mass",
+        "0 turns the correction off",
+    );
+}
+
+#[test]
 fn sub_iterations_with_substeps_are_refused() {
     refused(
         &floating("", "iterations = 10\nsubsteps = 2"),

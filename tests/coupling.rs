@@ -4,6 +4,7 @@
 mod common;
 use common::*;
 use mps_fem::run::Outcome;
+use std::path::Path;
 
 /// cases/floating-rest.toml: a box of density 500 (0.2 x 0.1 m) starts at
 /// its Archimedes draft (0.05 m) in still water. Tolerance from issue 5:
@@ -162,36 +163,21 @@ fn a_body_pressure_probe_reads_the_hydrostatic_pressure_at_the_keel() {
 }
 
 /// The added-mass instability on the floating box (density 500) and its
-/// remedy. Without relaxation the explicit scheme's fluid force flips by
+/// remedies. Without relaxation the explicit scheme's fluid force flips by
 /// about twice the box's weight from step to step, and the run must say
 /// so; with sub-iterations (Aitken) the force changes by under 5 % of the
 /// weight a step (the relaxed explicit scheme: about 0.3 %), every step
 /// converges, and it takes few sub-iterations. The 5 % is a bound on what
-/// is a smooth force at dt = 1 ms for a box heaving by millimetres.
+/// is a smooth force at dt = 1 ms for a box heaving by millimetres. The
+/// added-mass correction (`added_mass`, one fluid step a step, no
+/// relaxation) must meet the same bound with m_a = 16 kg/m, the heave
+/// added mass of a flat 0.2 m face on a free surface, rho pi B^2 / 8 =
+/// 15.7 kg/m (1.6 times the box's 10 kg/m: the explicit step's factor).
 #[test]
 fn sub_iterations_remove_the_added_mass_flip_that_the_explicit_scheme_reports() {
     let case = repo().join("cases/floating-rest.toml");
     let weight = 10.0 * 9.81;
-    let run = |iterations: usize, relaxation: f64| {
-        let dir = tempfile::tempdir().unwrap();
-        let out = run_case(&case, dir.path(), |c| {
-            // dp 0.01 (the case's 0.005 resolves the draft; the coupling's
-            // flip shows at either).
-            c.simulation.dp = Some(0.01);
-            c.simulation.end_time = 0.3;
-            c.coupling.relaxation = relaxation;
-            c.coupling.iterations = iterations;
-        });
-        assert_eq!(out, Outcome::Finished);
-        let fy: Vec<f64> = body_rows(dir.path(), "box").iter().map(|r| r[8]).collect();
-        let change =
-            fy.windows(2).map(|w| (w[1] - w[0]).abs()).sum::<f64>() / (fy.len() - 1) as f64;
-        let s: serde_json::Value = serde_json::from_str(
-            &std::fs::read_to_string(dir.path().join("summary.json")).unwrap(),
-        )
-        .unwrap();
-        (change, s["coupling"].clone())
-    };
+    let run = |iterations: usize, relaxation: f64| run_box(&case, iterations, relaxation, 0.0);
     let (explicit, s0) = run(1, 1.0);
     println!("explicit, no relaxation: mean step change {explicit:.2} N; {s0}");
     assert!(explicit > weight, "no flip: {explicit} N");
@@ -203,4 +189,36 @@ fn sub_iterations_remove_the_added_mass_flip_that_the_explicit_scheme_reports() 
     assert_eq!(s1["added_mass_warnings"], 0, "{s1}");
     let mean = s1["mean_sub_iterations"].as_f64().unwrap();
     assert!(mean > 1.0 && mean < 5.0, "{mean}");
+    let (corrected, s2) = run_box(&case, 1, 1.0, 16.0);
+    println!("added-mass correction: mean step change {corrected:.2} N; {s2}");
+    assert!(corrected < 0.05 * weight, "{corrected} N");
+    assert_eq!(s2["added_mass_warnings"], 0, "{s2}");
+}
+
+/// The floating box of cases/floating-rest.toml at dp 0.01 for 0.3 s
+/// with these coupling settings and added mass: the mean step-to-step
+/// change of its fluid force fy (N) and summary.json's coupling block.
+fn run_box(
+    case: &Path,
+    iterations: usize,
+    relaxation: f64,
+    added_mass: f64,
+) -> (f64, serde_json::Value) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = run_case(case, dir.path(), |c| {
+        // dp 0.01 (the case's 0.005 resolves the draft; the coupling's
+        // flip shows at either).
+        c.simulation.dp = Some(0.01);
+        c.simulation.end_time = 0.3;
+        c.coupling.relaxation = relaxation;
+        c.coupling.iterations = iterations;
+        c.bodies[0].added_mass = added_mass;
+    });
+    assert_eq!(out, Outcome::Finished);
+    let fy: Vec<f64> = body_rows(dir.path(), "box").iter().map(|r| r[8]).collect();
+    let change = fy.windows(2).map(|w| (w[1] - w[0]).abs()).sum::<f64>() / (fy.len() - 1) as f64;
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap())
+            .unwrap();
+    (change, s["coupling"].clone())
 }

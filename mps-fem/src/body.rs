@@ -942,6 +942,30 @@ pub struct BodyLoads {
     pub fluid: Vec<(Vector3<f64>, Vector3<f64>)>,
 }
 
+/// The added-mass correction of the weak coupling (Section 2.3's serial
+/// staggered scheme): the fluid load measured on the last configuration
+/// lags the structure's acceleration, F = F_0 - m_f a_prev, and the
+/// explicit rigid step m a_new = F diverges when the fluid's added mass
+/// m_f exceeds the body's m (a_new = -(m_f / m) a_prev + ...). With an
+/// estimate m_a of m_f solved with the body, (m + m_a) a_new = F + m_a
+/// a_prev, the step's amplification is (m_a - m_f) / (m + m_a): stable
+/// for any m_a > (m_f - m) / 2, exact for m_a = m_f, and consistent (the
+/// extra term vanishes when a_new = a_prev). The same about the cg with
+/// an isotropic added inertia. Zero: the explicit scheme.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct AddedMass {
+    /// kg (2D: per metre).
+    pub mass: f64,
+    /// kg m^2 about the cg, every axis (2D: per metre).
+    pub inertia: f64,
+}
+
+impl AddedMass {
+    pub fn is_on(&self) -> bool {
+        self.mass > 0.0 || self.inertia > 0.0
+    }
+}
+
 /// A structure: rigid frame, elastic model, moorings, loads.
 #[derive(Clone, Debug)]
 pub struct Body {
@@ -963,6 +987,9 @@ pub struct Body {
     /// Steps ending at or before this time (s) leave the body where it is
     /// (`hold_until` of the case).
     pub hold_until: f64,
+    /// The added-mass correction of the rigid step (`added_mass` of the
+    /// case; zero: none).
+    pub added_mass: AddedMass,
 }
 
 impl Body {
@@ -1016,18 +1043,45 @@ impl Body {
         }
         let mut rigid = self.rigid.clone();
         let mut applied = None;
+        // The added-mass correction: (m + m_a) a_new = F + m_a a_prev, and
+        // the same about the cg (`AddedMass`).
+        let am = self.added_mass;
+        let (a_prev, al_prev) = (rigid.acceleration, rigid.angular_acceleration);
+        rigid.mass += am.mass;
+        rigid.inertia += Matrix3::identity() * am.inertia;
         rigid.step_with(dt, |r| {
             // First call: the state at t (whose applied loads are reported);
-            // second: at t + dt.
+            // second: at t + dt. The total holds (m + m_a) g: the body
+            // feels only its own weight.
             let (total, app) =
                 self.resultant(r, if applied.is_none() { t } else { t + dt }, external);
             applied.get_or_insert(app);
-            total
+            (
+                total.0 + am.mass * (a_prev - self.loads.gravity),
+                total.1 + am.inertia * al_prev,
+            )
         });
         (self.applied_force, self.applied_moment) =
             applied.unwrap_or_else(|| self.resultant(&self.rigid, t, external).1);
+        rigid.mass = self.rigid.mass;
+        rigid.inertia = self.rigid.inertia;
         self.rigid = rigid;
-        let frame = FrameState::of(&self.rigid);
+        let mut frame = FrameState::of(&self.rigid);
+        if am.is_on() {
+            // The elastic part's frame is the one its loads balance: the
+            // fluid loads sum to m a_new + m_a (a_new - a_prev).
+            let r = &self.rigid;
+            frame.acceleration += am.mass / r.mass * (r.acceleration - a_prev);
+            let d_alpha = am.inertia * (r.angular_acceleration - al_prev);
+            let ig = r.inertia_global();
+            if r.dim == 2 {
+                if ig[(2, 2)] > 0.0 {
+                    frame.angular_acceleration.z += d_alpha.z / ig[(2, 2)];
+                }
+            } else if let Some(inv) = ig.try_inverse() {
+                frame.angular_acceleration += inv * d_alpha;
+            }
+        }
         if let Some(e) = &mut self.elastic {
             if (e.newmark.dt - dt).abs() > 1e-12 * dt {
                 e.newmark.set_dt(dt).map_err(|er| BodyError {
@@ -1170,6 +1224,54 @@ mod tests {
     /// fixed DOFs' share) equals the load vector of [`Elastic::load`]
     /// stepped the plain way, on a split-envelope hexahedral solid in a
     /// rotating, accelerating frame.
+    /// The added-mass correction (`AddedMass`) on a 1 kg body whose
+    /// "fluid" load lags its acceleration by a step, F = F0 - m_f a_prev
+    /// (the weak coupling's signature), with m_f = 4 kg and the same about
+    /// the cg (I = 0.1, I_f = 0.4): the explicit step diverges by the
+    /// factor m_f / m a step; the corrected one settles at the coupled
+    /// answer F0 / (m + m_f), for m_a = m_f at once and for an
+    /// overestimate m_a = 2 m_f geometrically.
+    #[test]
+    fn the_added_mass_correction_holds_the_body_the_explicit_step_loses() {
+        use crate::case::{build_body, BodySpec};
+        let spec: BodySpec = toml::from_str(
+            "name = \"b\"\nkind = \"rigid\"\nposition = [0.0, 0.0]\nmass = 1.0\n\
+             inertia = [0.1]\ngravity = false\n",
+        )
+        .unwrap();
+        let (f0, m0, mf, i_f, dt) = (1.0, 0.1, 4.0, 0.4, 1e-3);
+        let run = |am: f64, ai: f64| {
+            let mut s = spec.clone();
+            s.added_mass = am;
+            s.added_inertia = Some(ai);
+            let mut b = build_body(
+                &s,
+                0,
+                2,
+                Vector3::zeros(),
+                dt,
+                std::path::Path::new("t.toml"),
+            )
+            .unwrap();
+            for n in 0..60 {
+                let f = Vector3::new(0.0, f0 - mf * b.rigid.acceleration.y, 0.0);
+                let m = Vector3::new(0.0, 0.0, m0 - i_f * b.rigid.angular_acceleration.z);
+                b.step(n as f64 * dt, dt, (f, m)).unwrap();
+            }
+            (b.rigid.acceleration.y, b.rigid.angular_acceleration.z)
+        };
+        let (a, al) = run(0.0, 0.0);
+        assert!(a.abs() > 1e20 && al.abs() > 1e20, "explicit: {a} {al}");
+        for k in [1.0, 2.0] {
+            let (a, al) = run(k * mf, k * i_f);
+            assert!((a - f0 / (1.0 + mf)).abs() < 1e-9, "m_a = {k} m_f: a = {a}");
+            assert!(
+                (al - m0 / (0.1 + i_f)).abs() < 1e-9,
+                "I_a = {k} I_f: alpha = {al}"
+            );
+        }
+    }
+
     #[test]
     fn the_shared_mass_product_steps_as_the_full_load() {
         let model = ElasticModel::Solid(Solid {

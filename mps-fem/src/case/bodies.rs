@@ -201,6 +201,17 @@ pub struct BodySpec {
     /// measured and relaxed meanwhile: a start from equilibrium (default 0).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hold_until: Option<f64>,
+    /// Added-mass correction of the weak coupling (kg; 2D: per metre): an
+    /// estimate of the fluid's added mass m_a, solved with the body's
+    /// rigid motion, (m + m_a) a_new = F + m_a a_prev (`body::AddedMass`),
+    /// the cheap remedy for the added-mass instability of a light body.
+    /// Default 0 (none).
+    #[serde(default)]
+    pub added_mass: f64,
+    /// The rotational part (kg m^2 about the cg; 2D: per metre), about
+    /// every axis; default: added_mass times the body's I / m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub added_inertia: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub beam: Option<BeamSpec>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -267,8 +278,8 @@ fn yes() -> bool {
 use super::CaseError;
 use crate::beam::{Beam, BeamSection, BeamTable};
 use crate::body::{
-    mass_properties, Body, BodyLoads, DistributedLoad, Elastic, ElasticModel, FrameState,
-    NodalLoad, RigidLoad,
+    mass_properties, AddedMass, Body, BodyLoads, DistributedLoad, Elastic, ElasticModel,
+    FrameState, NodalLoad, RigidLoad,
 };
 use crate::hexahedron::{HexMaterial, HexMesh, Solid};
 use crate::mooring::Mooring;
@@ -658,6 +669,7 @@ pub fn build_body(
             ))
         }
     };
+    let added_mass = added_mass_of(spec, mass, &inertia, dim, &err)?;
     let mut output_nodes = Vec::new();
     for (name, n) in names_map {
         if let Some(e) = &elastic {
@@ -689,6 +701,49 @@ pub fn build_body(
         applied_moment: Vector3::zeros(),
         boundary: None,
         hold_until,
+        added_mass,
+    })
+}
+
+/// The added-mass correction of a body spec (`added_mass`,
+/// `added_inertia`), checked: finite and >= 0.
+fn added_mass_of(
+    spec: &BodySpec,
+    mass: f64,
+    inertia: &Matrix3<f64>,
+    dim: usize,
+    err: &impl Fn(&str, String) -> CaseError,
+) -> Result<AddedMass, CaseError> {
+    let ok = |v: f64| v.is_finite() && v >= 0.0;
+    if !ok(spec.added_mass) {
+        return Err(err(
+            "added_mass",
+            format!(
+                "must be a mass >= 0 in kilograms{} (got {}); 0 turns the correction off",
+                if dim == 2 { " per metre" } else { "" },
+                spec.added_mass
+            ),
+        ));
+    }
+    // The body's own mean radius of gyration squared, I / m.
+    let i_own = if dim == 2 {
+        inertia[(2, 2)]
+    } else {
+        inertia.trace() / 3.0
+    };
+    let added_inertia = match spec.added_inertia {
+        None => spec.added_mass * i_own / mass,
+        Some(v) if ok(v) => v,
+        Some(v) => {
+            return Err(err(
+                "added_inertia",
+                format!("must be >= 0 in kg m^2 (got {v}); leave it out for added_mass I / m"),
+            ))
+        }
+    };
+    Ok(AddedMass {
+        mass: spec.added_mass,
+        inertia: added_inertia,
     })
 }
 
