@@ -487,6 +487,12 @@ fn numerical_trouble_stops_naming_particle_and_step_keeps_the_last_good_checkpoi
         st.contains("particle ") && st.contains("left the domain"),
         "{st}"
     );
+    // The diagnosis: at 1.4 times the Courant limit of a fixed step the
+    // fastest particle moves more than a spacing a step.
+    assert!(
+        st.contains("more than one spacing a step") && st.contains("lower `dt`"),
+        "{st}"
+    );
     // The newest checkpoint is the last good state, named with the way on.
     let (last, path) = checkpoint::list(&run)[0].clone();
     assert!(last < step, "checkpoint {last}, trouble at {step}");

@@ -149,6 +149,12 @@ fn the_wedge_at_a_coarse_dp_and_a_large_dt_stops_clearly_and_survives_with_the_c
         st.starts_with("stopped: step") && st.contains("left the domain"),
         "{st}"
     );
+    // The diagnosis (trouble::diagnose_left_domain): jets 34 times the
+    // entry speed are a blown-up flow, and the fix is named.
+    assert!(
+        st.contains("the flow blew up") && st.contains("lower `courant` or `dt`"),
+        "{st}"
+    );
     assert!(s["max_courant"].as_f64().unwrap() > 1.0, "{s}");
     assert!(frames(&large).iter().all(finite));
 
@@ -357,6 +363,14 @@ fn dam_break_impact_clusters_without_the_collision_model_and_splash_flags_stay_a
         stability::spacing(&last, dp, 0.5).min
     );
     assert!(st.contains("left the domain"), "{st}");
+    // The adaptive step collapsed to keep its Courant number: the
+    // diagnosis names the blow-up and the collision model, not the
+    // domain's height, though the particle left over the top.
+    assert!(
+        st.contains("the flow blew up") && st.contains("collision model"),
+        "{st}"
+    );
+    assert!(!st.contains("top_margin"), "{st}");
     assert!(s["sim_time_s"].as_f64().unwrap() < 0.45);
     assert!(frames(&off).iter().all(finite));
 }

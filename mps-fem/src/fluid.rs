@@ -112,12 +112,17 @@ pub const NOT_HERE: u32 = u32::MAX;
 /// Why a step could not be taken.
 #[derive(Clone, Debug, PartialEq)]
 pub enum StepError {
-    /// A particle left the grid (or its position is not finite).
+    /// A particle left the grid (or its position is not finite), at
+    /// `speed` (m/s); `max_speed` is the fastest fluid particle's then,
+    /// from which the caller can tell a step too long for the flow
+    /// ([`crate::trouble::diagnose_left_domain`]).
     LeftDomain {
         id: u32,
         pos: Vec<f64>,
         lo: Vec<f64>,
         hi: Vec<f64>,
+        speed: f64,
+        max_speed: f64,
     },
     /// The pressure solve produced a NaN or infinite value.
     NonFinitePressure { id: u32, residual: f64 },
@@ -137,10 +142,17 @@ pub enum StepError {
 impl std::fmt::Display for StepError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            StepError::LeftDomain { id, pos, lo, hi } => write!(
+            StepError::LeftDomain {
+                id,
+                pos,
+                lo,
+                hi,
+                speed,
+                max_speed,
+            } => write!(
                 f,
                 "particle {id} left the domain: position {pos:?} is outside [{lo:?}, {hi:?}] \
-                 (the flow blew up, or the domain is too small: raise [domain] top_margin)"
+                 at {speed:.3} m/s (the fastest fluid particle {max_speed:.3} m/s)"
             ),
             StepError::Structure(m) => write!(f, "{m}"),
             StepError::PpeMissed {
@@ -338,11 +350,18 @@ impl<const D: usize> Fluid<D> {
             };
         }
         let (lo, hi) = self.grid.bounds();
+        let p = &self.particles;
+        let max_speed = (0..p.len())
+            .filter(|&i| p.kind[i] == Kind::Fluid)
+            .map(|i| p.vel[i].norm())
+            .fold(0.0, f64::max);
         StepError::LeftDomain {
-            id: self.particles.id[index],
-            pos: self.particles.pos[index].iter().copied().collect(),
+            id: p.id[index],
+            pos: p.pos[index].iter().copied().collect(),
             lo: lo.iter().copied().collect(),
             hi: hi.iter().copied().collect(),
+            speed: p.vel[index].norm(),
+            max_speed,
         }
     }
 

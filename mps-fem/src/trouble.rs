@@ -104,7 +104,28 @@ impl Retry {
         sim: &mut Simulation<D>,
         e: &StepError,
     ) -> Verdict {
-        let what = format!("step {} at t = {:.6} s: {e}", sim.step + 1, sim.time);
+        let mut what = format!("step {} at t = {:.6} s: {e}", sim.step + 1, sim.time);
+        if let (
+            StepError::LeftDomain {
+                pos, hi, max_speed, ..
+            },
+            Some(f),
+        ) = (e, &sim.fluid)
+        {
+            let target = match sim.control {
+                TimeControl::Courant { courant, .. } => Some(courant),
+                TimeControl::Fixed(_) => None,
+            };
+            what.push_str(&diagnose_left_domain(
+                pos,
+                hi,
+                *max_speed,
+                sim.speed_estimate,
+                sim.step_length(),
+                f.params.l0,
+                target,
+            ));
+        }
         if self.level >= sim.retries {
             let tried = if sim.retries == 0 {
                 String::new()
@@ -136,5 +157,136 @@ impl Retry {
             self.level,
             sim.retries
         ))
+    }
+}
+
+/// A fluid speed this many times the case's free-fall estimate
+/// (sqrt(2 g H) + initial speed) is taken for a blown-up flow: a wall
+/// jet reaches 2-3 times it, the wedge's spray root ~15 times its entry
+/// speed.
+pub const BLOWN_UP_SPEED: f64 = 20.0;
+
+/// Why a particle left the domain and what to change: the flow blew up
+/// (the fastest fluid particle above [`BLOWN_UP_SPEED`] times the case's
+/// free-fall estimate `expected`), the step was too long for the flow
+/// (that particle's Courant number u dt / l0 in the failed step of length
+/// `dt` above the case's, `target`, or above one spacing a step for a
+/// fixed dt), the particle flew out over the top (the domain is too short
+/// for the spray) or it went through a wall or the floor (the wall's
+/// pressure did not stop it in time). `pos` is the particle's position,
+/// `hi` the grid's upper corner; the last axis is vertical.
+pub fn diagnose_left_domain(
+    pos: &[f64],
+    hi: &[f64],
+    max_speed: f64,
+    expected: f64,
+    dt: f64,
+    l0: f64,
+    target: Option<f64>,
+) -> String {
+    let c = max_speed * dt / l0;
+    if max_speed > BLOWN_UP_SPEED * expected {
+        return format!(
+            "; the flow blew up: the fastest fluid particle ran at {max_speed:.3e} m/s, {:.0} times \
+             the free-fall speed sqrt(2 g H) + initial speed = {expected:.3} m/s, and moved {c:.2} \
+             dp in the step of {dt:.3e} s (usually particles crowded at an impact and shot apart, \
+             or a step too long for a jet): keep the collision model on (mps.collision_distance), \
+             lower `courant` or `dt` in [simulation], or set `retries = 3`",
+            max_speed / expected
+        );
+    }
+    let (limit, what) = match target {
+        Some(t) => (t, format!("the case's Courant number {t}")),
+        None => (1.0, "one spacing a step".to_string()),
+    };
+    let moved = format!("the fastest fluid particle moved {c:.2} dp in the step of {dt:.3e} s");
+    let up = pos.len().saturating_sub(1);
+    let over_top = pos.get(up).zip(hi.get(up)).is_some_and(|(p, h)| p > h);
+    if c > limit {
+        let lower = match target {
+            Some(_) => "lower `courant` or `dt_max` in [simulation]",
+            None => "lower `dt` in [simulation] (or let `courant = 0.5` choose it)",
+        };
+        format!(
+            "; {moved}, more than {what}: the step is too long for the flow (a jet or a collision \
+             sped particles up faster than the step follows): {lower}, or set `retries = 3`"
+        )
+    } else if over_top {
+        format!(
+            "; it flew out over the top ({moved}, within {what}): raise [domain] top_margin or \
+             make the tank taller"
+        )
+    } else {
+        format!(
+            "; it went through a wall or the floor ({moved}, within {what}, but a wall impact \
+             can still carry a particle through the wall's layers before their pressure stops \
+             it): lower `courant` (0.5 or less) or `dt_max`, keep the collision model on \
+             (mps.collision_distance), or set `retries = 3`"
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::diagnose_left_domain;
+
+    #[test]
+    fn a_fast_step_a_spray_over_the_top_and_a_wall_impact_are_told_apart() {
+        let hi = [4.08, 12.04];
+        // 15 m/s over 1e-3 s at dp = 0.01: 1.5 dp, above Courant 0.7.
+        let fast = diagnose_left_domain(&[4.09, 0.1], &hi, 15.0, 6.3, 1e-3, 0.01, Some(0.7));
+        assert!(
+            fast.contains("moved 1.50 dp") && fast.contains("too long for the flow"),
+            "{fast}"
+        );
+        assert!(
+            fast.contains("lower `courant`") && fast.contains("retries"),
+            "{fast}"
+        );
+        // 2 m/s: 0.2 dp, within Courant 0.5; out over the top.
+        let top = diagnose_left_domain(&[1.0, 12.1], &hi, 2.0, 6.3, 1e-3, 0.01, Some(0.5));
+        assert!(
+            top.contains("moved 0.20 dp") && top.contains("over the top"),
+            "{top}"
+        );
+        assert!(
+            top.contains("top_margin") && !top.contains("too long"),
+            "{top}"
+        );
+        // The 1 m dam break at Courant 0.7: through the right wall at 0.70 dp.
+        let wall =
+            diagnose_left_domain(&[4.083, 0.097], &hi, 19.53, 6.3, 3.584e-4, 0.01, Some(0.7));
+        assert!(
+            wall.contains("moved 0.70 dp") && wall.contains("through a wall"),
+            "{wall}"
+        );
+        assert!(
+            wall.contains("0.5 or less") && !wall.contains("top_margin"),
+            "{wall}"
+        );
+        // The collision model off: 5e10 m/s in a step collapsed to keep
+        // Courant 0.2; a blow-up, not a spray over the top.
+        let up = diagnose_left_domain(
+            &[0.4, 1.87],
+            &[0.64, 0.91],
+            5.3e10,
+            2.4,
+            2.7e-14,
+            0.00365,
+            Some(0.2),
+        );
+        assert!(
+            up.contains("the flow blew up") && up.contains("collision model"),
+            "{up}"
+        );
+        assert!(!up.contains("top_margin"), "{up}");
+        // A fixed dt is held to one spacing a step.
+        let fixed = diagnose_left_domain(&[1.0, -0.1], &hi, 9.0, 6.3, 1e-3, 0.01, None);
+        assert!(fixed.contains("within one spacing a step"), "{fixed}");
+        let fixed = diagnose_left_domain(&[1.0, -0.1], &hi, 11.0, 6.3, 1e-3, 0.01, None);
+        assert!(
+            fixed.contains("more than one spacing a step") && fixed.contains("lower `dt`"),
+            "{fixed}"
+        );
     }
 }
