@@ -217,8 +217,5 @@ fn run_box(
     assert_eq!(out, Outcome::Finished);
     let fy: Vec<f64> = body_rows(dir.path(), "box").iter().map(|r| r[8]).collect();
     let change = fy.windows(2).map(|w| (w[1] - w[0]).abs()).sum::<f64>() / (fy.len() - 1) as f64;
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap())
-            .unwrap();
-    (change, s["coupling"].clone())
+    (change, summary(dir.path())["coupling"].clone())
 }

@@ -1220,10 +1220,6 @@ mod tests {
     use crate::hexahedron::{HexMaterial, HexMesh, Solid};
     use crate::newmark::{LinearSolver, NewmarkParams};
 
-    /// The step's inertial load through Newmark's own mass product (and the
-    /// fixed DOFs' share) equals the load vector of [`Elastic::load`]
-    /// stepped the plain way, on a split-envelope hexahedral solid in a
-    /// rotating, accelerating frame.
     /// The added-mass correction (`AddedMass`) on a 1 kg body whose
     /// "fluid" load lags its acceleration by a step, F = F0 - m_f a_prev
     /// (the weak coupling's signature), with m_f = 4 kg and the same about
@@ -1272,6 +1268,10 @@ mod tests {
         }
     }
 
+    /// The step's inertial load through Newmark's own mass product (and the
+    /// fixed DOFs' share) equals the load vector of [`Elastic::load`]
+    /// stepped the plain way, on a split-envelope hexahedral solid in a
+    /// rotating, accelerating frame.
     #[test]
     fn the_shared_mass_product_steps_as_the_full_load() {
         let model = ElasticModel::Solid(Solid {
