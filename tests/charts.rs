@@ -273,6 +273,32 @@ fn front_of_a_dam_break_run_and_the_charts_script() {
     assert!(rows.last().unwrap()[3] > 1.1);
     let (w, h, _) = decode(&run.join("front.png"));
     assert_eq!((w, h), (1000, 600));
+    // The gauge front (DualSPHysics' SWL gauge, 0.03 L above the floor):
+    // its own CSV, one row a frame, at the column's edge at the start
+    // (within dp/2) and never ahead of the leading particle by a spacing.
+    let o = post(&[
+        "front",
+        run.to_str().unwrap(),
+        "--gauge-height",
+        &format!("{}", 0.03 * l),
+        "--no-chart",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (gh, gauge) = read_csv(&run.join("front_gauge.csv"));
+    assert_eq!(gh, ["t", "front_m", "T", "Z"]);
+    assert_eq!(gauge.len(), rows.len());
+    assert!((gauge[0][1] - l).abs() < 0.5 * dp, "{}", gauge[0][1]);
+    for (g, r) in gauge.iter().zip(&rows) {
+        assert!(
+            g[1] <= r[1] + dp,
+            "t = {}: gauge {} ahead of {}",
+            g[0],
+            g[1],
+            r[1]
+        );
+    }
+    assert!(gauge.last().unwrap()[3] > 1.1);
     std::fs::remove_file(run.join("front.png")).unwrap();
     let o = Command::new("bash")
         .arg(repo().join("cases/charts.sh"))

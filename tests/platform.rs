@@ -65,6 +65,10 @@ fn moored_platform_floats_near_its_archimedes_draft_in_still_water() {
         c.simulation.dp = Some(dp);
         c.simulation.dt = Some(4e-4);
         c.simulation.end_time = 0.4;
+        // Still water 0.04 m deep needs no walls 0.4 m high: cut to 0.1 m
+        // (960 fewer wall and dummy particles, 6,792 in all), the same draft errors
+        // (5.36 % / +3.30 %), 11.8 s against 14.0 s on an idle machine.
+        c.tank.as_mut().expect("the case has a tank").max[1] = 0.1;
     });
     assert_eq!(out, Outcome::Finished);
     println!("wall {:.1} s", t0.elapsed().as_secs_f64());

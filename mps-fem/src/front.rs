@@ -4,6 +4,15 @@
 //! dimensionless as the experiments are (Koshizuka & Oka 1996, Martin &
 //! Moyce 1952): Z = (front - x0) / L, T = t sqrt(2 g / L), with L the
 //! column's initial width and x0 its back wall.
+//!
+//! A second definition, [`Definition::Gauge`], measures the front as
+//! DualSPHysics' surface-water-level gauge does in its 2D dam-break
+//! validation case (`CaseDambreakVal2D`, the `Swl_z003` gauge 0.03 m above
+//! the floor of the 1 m column): along a horizontal line at a given height,
+//! the first point, walking from the back wall in steps of dp/2, where the
+//! kernel-interpolated fluid fill falls below 0.4 (2D) or 0.5 (3D). It
+//! compares mps-fem's front with DualSPHysics' like for like (issue 8);
+//! the leading particle stays the definition of the validation test.
 
 use crate::case::Case;
 use crate::frame::{self, Frame};
@@ -16,6 +25,109 @@ pub fn front_x(f: &Frame, dp: f64) -> Option<f64> {
         .map(|i| f.pos[i][0])
         .reduce(f64::max)
         .map(|x| x + 0.5 * dp)
+}
+
+/// How the front of a frame is found.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Definition {
+    /// The leading fluid particle plus dp/2 ([`front_x`]).
+    Leading,
+    /// The surface-water-level gauge ([`gauge_front_x`]).
+    Gauge(Gauge),
+}
+
+/// A horizontal gauge line for [`gauge_front_x`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Gauge {
+    /// Where the walk starts (m): the column's back wall.
+    pub start: f64,
+    /// The line's height (m, the last axis), the floor plus the gauge's
+    /// height above it.
+    pub level: f64,
+    /// 3D: the line's y (m), the tank's mid-width; unused in 2D.
+    pub mid: f64,
+}
+
+/// DualSPHysics' default fill limits of the gauge (`JDsGaugeSystem`:
+/// `massfluid * (simulate2d ? 0.4 : 0.5)`).
+pub fn gauge_limit(dim: usize) -> f64 {
+    if dim == 2 {
+        0.4
+    } else {
+        0.5
+    }
+}
+
+/// Wendland's C2 kernel with support 2h, normalised in `dim` dimensions
+/// (the kernel of DualSPHysics' gauges).
+fn wendland(r: f64, h: f64, dim: usize) -> f64 {
+    let q = r / h;
+    if q >= 2.0 {
+        return 0.0;
+    }
+    let a = if dim == 2 {
+        7.0 / (4.0 * std::f64::consts::PI * h * h)
+    } else {
+        21.0 / (16.0 * std::f64::consts::PI * h * h * h)
+    };
+    let w = 1.0 - 0.5 * q;
+    a * w * w * w * w * (2.0 * q + 1.0)
+}
+
+/// The front (m) of one frame by the surface-water-level gauge `g`: the
+/// fill at a point is sum_j W(|x - x_j|, h) dp^D over the fluid particles
+/// (a particle's volume is dp^D; Wendland's kernel with h = sqrt(D) dp,
+/// DualSPHysics' `coefh = 1`); walking along the line from `g.start` in
+/// steps of dp/2, the front is where the fill first drops below
+/// [`gauge_limit`] after exceeding it, interpolated linearly between the
+/// two points. None if the fill never exceeds the limit on the line.
+pub fn gauge_front_x(f: &Frame, dp: f64, g: &Gauge) -> Option<f64> {
+    let dim = f.dim;
+    let v = dim - 1;
+    let h = (dim as f64).sqrt() * dp;
+    let reach = 2.0 * h;
+    // The fluid particles within the kernel's reach of the line, by x.
+    let mut band: Vec<[f64; 3]> = (0..f.kind.len())
+        .filter(|&i| f.kind[i] == 0)
+        .map(|i| f.pos[i])
+        .filter(|p| (p[v] - g.level).abs() < reach && (dim == 2 || (p[1] - g.mid).abs() < reach))
+        .collect();
+    band.sort_by(|a, b| a[0].total_cmp(&b[0]));
+    let end = band.last()?[0] + reach;
+    let volume = dp.powi(dim as i32);
+    let limit = gauge_limit(dim);
+    let step = 0.5 * dp;
+    let mut point = [g.start, g.mid, g.level];
+    point[v] = g.level;
+    let mut lo = 0;
+    let mut prev: Option<(f64, f64)> = None;
+    let mut k = 0usize;
+    loop {
+        let x = g.start + k as f64 * step;
+        if x > end {
+            return None;
+        }
+        point[0] = x;
+        while lo < band.len() && band[lo][0] < x - reach {
+            lo += 1;
+        }
+        let fill: f64 = band[lo..]
+            .iter()
+            .take_while(|p| p[0] <= x + reach)
+            .map(|p| {
+                let r2: f64 = (0..dim).map(|a| (p[a] - point[a]).powi(2)).sum();
+                wendland(r2.sqrt(), h, dim) * volume
+            })
+            .sum();
+        match prev {
+            Some((xp, fp)) if fill < limit => {
+                return Some(xp + (limit - fp) / (fill - fp) * (x - xp));
+            }
+            _ if fill > limit => prev = Some((x, fill)),
+            _ => {}
+        }
+        k += 1;
+    }
 }
 
 /// What the front is made dimensionless with.
@@ -75,11 +187,21 @@ pub struct Series {
     pub skipped: Vec<(PathBuf, String)>,
 }
 
-/// The front of every whole frame of a run; `progress(done, total)` is
-/// called after each frame.
+/// The front of every whole frame of a run by the leading particle;
+/// `progress(done, total)` is called after each frame.
 pub fn series(
     run_dir: &Path,
     dp: f64,
+    progress: impl FnMut(usize, usize),
+) -> Result<Series, String> {
+    series_by(run_dir, dp, Definition::Leading, progress)
+}
+
+/// [`series`] by the front definition `def`.
+pub fn series_by(
+    run_dir: &Path,
+    dp: f64,
+    def: Definition,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<Series, String> {
     let list = frame::list(run_dir)
@@ -88,9 +210,18 @@ pub fn series(
     let mut skipped = Vec::new();
     for (k, (_, p)) in list.iter().enumerate() {
         match frame::read(p) {
-            Ok(f) => match front_x(&f, dp) {
-                Some(x) => out.push((f.time, x)),
-                None => skipped.push((p.clone(), "no fluid particles".into())),
+            Ok(f) => match def {
+                Definition::Leading => match front_x(&f, dp) {
+                    Some(x) => out.push((f.time, x)),
+                    None => skipped.push((p.clone(), "no fluid particles".into())),
+                },
+                Definition::Gauge(g) => match gauge_front_x(&f, dp, &g) {
+                    Some(x) => out.push((f.time, x)),
+                    None => skipped.push((
+                        p.clone(),
+                        format!("no fluid on the gauge line at height {} m", g.level),
+                    )),
+                },
             },
             Err(e) => skipped.push((p.clone(), e.to_string())),
         }
@@ -140,6 +271,16 @@ pub struct FrontError {
 /// against each digitization in `reference_dir`, at its points with T in
 /// (0, [`T_MAX`]], the simulated Z interpolated linearly.
 pub fn errors(sim: &[(f64, f64)], reference_dir: &Path) -> Result<Vec<FrontError>, String> {
+    errors_within(sim, reference_dir, T_MAX)
+}
+
+/// [`errors`] at the points with T in (0, `t_max`] (`f64::INFINITY`: all
+/// of them, as DualSPHysics' validation script compares its file's 15).
+pub fn errors_within(
+    sim: &[(f64, f64)],
+    reference_dir: &Path,
+    t_max: f64,
+) -> Result<Vec<FrontError>, String> {
     let mut out = Vec::new();
     for (name, file) in REFERENCES {
         let path = reference_dir.join(file);
@@ -147,12 +288,12 @@ pub fn errors(sim: &[(f64, f64)], reference_dir: &Path) -> Result<Vec<FrontError
         let (tt, zz) = (t.numbers("T")?, t.numbers("Z")?);
         let mut errs = Vec::new();
         for (&tr, &zr) in tt.iter().zip(zz) {
-            if tr <= 0.0 || tr > T_MAX {
+            if tr <= 0.0 || tr > t_max {
                 continue;
             }
             let z = crate::accuracy::interp(sim, tr).ok_or_else(|| {
                 format!(
-                    "no simulated front at T = {tr} (the run's frames span T = {:.3} .. {:.3}): run to T >= {T_MAX}, t >= T_MAX sqrt(L / 2g)",
+                    "no simulated front at T = {tr} (the run's frames span T = {:.3} .. {:.3}): run to T >= {tr}, t >= T sqrt(L / 2g)",
                     sim.first().map_or(f64::NAN, |p| p.0),
                     sim.last().map_or(f64::NAN, |p| p.0)
                 )
@@ -161,7 +302,7 @@ pub fn errors(sim: &[(f64, f64)], reference_dir: &Path) -> Result<Vec<FrontError
         }
         if errs.is_empty() {
             return Err(format!(
-                "{}: no point with T in (0, {T_MAX}]",
+                "{}: no point with T in (0, {t_max}]",
                 path.display()
             ));
         }
@@ -215,6 +356,70 @@ mod tests {
         assert!(csv(&[(0.0, 0.146)], &s).starts_with("t,front_m,T,Z\n0.0"));
     }
 
+    /// A frame of fluid particles on a lattice of spacing dp filling
+    /// [0, width] x [0, depth] (2D), plus `extra` fluid particles.
+    fn block(dp: f64, width: f64, depth: f64, extra: &[[f64; 3]]) -> Frame {
+        let (nx, ny) = ((width / dp).round() as usize, (depth / dp).round() as usize);
+        let mut pos: Vec<[f64; 3]> = (0..nx * ny)
+            .map(|k| {
+                [
+                    (k % nx) as f64 * dp + 0.5 * dp,
+                    (k / nx) as f64 * dp + 0.5 * dp,
+                    0.0,
+                ]
+            })
+            .collect();
+        pos.extend_from_slice(extra);
+        let n = pos.len();
+        Frame {
+            dim: 2,
+            step: 0,
+            time: 0.0,
+            id: (0..n as u32).collect(),
+            kind: vec![0; n],
+            free_surface: vec![0; n],
+            pos,
+            vel: vec![[0.0; 3]; n],
+            pressure: vec![0.0; n],
+        }
+    }
+
+    #[test]
+    fn the_gauge_front_sits_at_the_fluid_edge_and_ignores_a_droplet_ahead() {
+        let dp = 0.01;
+        let g = Gauge {
+            start: 0.0,
+            level: 0.03,
+            mid: 0.0,
+        };
+        // The block's edge is at x = 1 (the last particles at 1 - dp/2):
+        // the fill there is about half of the interior's, so the 0.4
+        // limit lies within a fraction of dp of it.
+        let f = block(dp, 1.0, 0.1, &[]);
+        let x = gauge_front_x(&f, dp, &g).unwrap();
+        assert!((x - 1.0).abs() < 0.5 * dp, "gauge front {x}");
+        // The interior's fill is 1 (the Shepard sum of a full lattice).
+        let h = 2f64.sqrt() * dp;
+        let fill: f64 = f
+            .pos
+            .iter()
+            .map(|p| {
+                wendland(((p[0] - 0.5).powi(2) + (p[1] - 0.05).powi(2)).sqrt(), h, 2) * dp * dp
+            })
+            .sum();
+        assert!((fill - 1.0).abs() < 0.01, "interior fill {fill}");
+        // A droplet 0.5 m ahead moves the leading particle, not the gauge.
+        let d = block(dp, 1.0, 0.1, &[[1.5, 0.03, 0.0]]);
+        assert_eq!(front_x(&d, dp), Some(1.5 + 0.5 * dp));
+        assert_eq!(gauge_front_x(&d, dp, &g), Some(x));
+        // A layer thinner than the gauge's height is not seen at its level
+        // far from it; one above the line's reach gives no front at all.
+        let thin = block(dp, 1.0, 0.01, &[]);
+        assert_eq!(gauge_front_x(&thin, dp, &Gauge { level: 0.1, ..g }), None);
+        assert_eq!(gauge_limit(2), 0.4);
+        assert_eq!(gauge_limit(3), 0.5);
+    }
+
     #[test]
     fn front_errors_against_a_synthetic_reference() {
         let dir = tempfile::tempdir().unwrap();
@@ -230,6 +435,15 @@ mod tests {
         assert_eq!(e[0].points, 2);
         assert!((e[0].worst - 0.1).abs() < 1e-12, "{e:?}");
         assert!((e[0].mean - 0.05).abs() < 1e-12, "{e:?}");
+        // Within T = 2.6 the same two points (T = 3 lies beyond).
+        let all = errors_within(&sim, dir.path(), 2.6).unwrap();
+        assert_eq!(all[0].points, 2);
+        // All points (T = 3 too, 10 % ahead there).
+        let long = [(0.0, 1.0), (1.0, 2.2), (2.0, 3.0), (3.0, 4.4)];
+        let all = errors_within(&long, dir.path(), f64::INFINITY).unwrap();
+        assert_eq!(all[0].points, 3);
+        assert!((all[0].worst - 0.1).abs() < 1e-12, "{all:?}");
+        assert!((all[0].mean - 0.2 / 3.0).abs() < 1e-12, "{all:?}");
         // A run that stops before T = 2 cannot be compared.
         let short = [(0.0, 1.0), (1.5, 2.5)];
         let m = errors(&short, dir.path()).unwrap_err();

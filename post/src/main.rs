@@ -231,6 +231,15 @@ enum Command {
         /// Back wall x0 (default: the fluid blocks' smallest x).
         #[arg(long)]
         origin: Option<f64>,
+        /// Measure the front as DualSPHysics' surface-water-level gauge does,
+        /// on a horizontal line this high (m) above the tank's floor: where
+        /// the Wendland-interpolated fluid fill first drops below 0.4 (2D) or
+        /// 0.5 (3D), walking from x0 in steps of dp/2 (its dam-break
+        /// validation case uses 0.03 m at L = 1 m). Default outputs
+        /// RUN/front_gauge.csv and .png. Without it: the leading particle
+        /// plus dp/2.
+        #[arg(long, value_name = "METRES", allow_negative_numbers = true)]
+        gauge_height: Option<f64>,
         /// Image size WIDTHxHEIGHT in pixels.
         #[arg(long, default_value = "1000x600", value_parser = chart::parse_size)]
         size: (u32, u32),
@@ -435,6 +444,7 @@ fn main() -> ExitCode {
             dp,
             width,
             origin,
+            gauge_height,
             size,
             quiet,
         } => {
@@ -442,7 +452,14 @@ fn main() -> ExitCode {
                 eprintln!("error: {}: not a run folder (no frames/ inside); give the --out folder of `mps-fem run`", run.display());
                 return ExitCode::from(2);
             }
-            let chart_path = chart_path.unwrap_or_else(|| run.join("front.png"));
+            if let Some(h) = gauge_height {
+                if !(h.is_finite() && h > 0.0) {
+                    eprintln!("error: --gauge-height {h}: give a height above the floor > 0 m (DualSPHysics' dam-break case: 0.03 at L = 1 m)");
+                    return ExitCode::from(2);
+                }
+            }
+            let stem = if gauge_height.is_some() { "front_gauge" } else { "front" };
+            let chart_path = chart_path.unwrap_or_else(|| run.join(format!("{stem}.png")));
             if !no_chart {
                 if let Err(e) = check_image_path(&chart_path) {
                     eprintln!("error: {e}");
@@ -450,8 +467,9 @@ fn main() -> ExitCode {
                 }
             }
             let case_path = run.join("case.toml");
-            let from_case = mps_fem::case::Case::load(&case_path)
-                .map_err(|e| e.to_string())
+            let case = mps_fem::case::Case::load(&case_path).map_err(|e| e.to_string());
+            let from_case = case
+                .clone()
                 .and_then(|c| mps_fem::front::Scale::from_case(&c));
             let mut scale = match from_case {
                 Ok(s) => s,
@@ -477,8 +495,27 @@ fn main() -> ExitCode {
                 eprintln!("error: --width must be positive and --dp not negative");
                 return ExitCode::from(2);
             }
+            let definition = match gauge_height {
+                None => mps_fem::front::Definition::Leading,
+                Some(h) => {
+                    let Ok(c) = case.as_ref().map(|c| c.tank.clone()) else {
+                        eprintln!("error: {}: cannot read the case (its tank places the gauge line): {}", case_path.display(), case.err().unwrap_or_default());
+                        return ExitCode::from(2);
+                    };
+                    let Some(tank) = c else {
+                        eprintln!("error: {}: the case has no tank to place the gauge line in", case_path.display());
+                        return ExitCode::from(2);
+                    };
+                    let v = tank.min.len() - 1;
+                    mps_fem::front::Definition::Gauge(mps_fem::front::Gauge {
+                        start: scale.origin,
+                        level: tank.min[v] + h,
+                        mid: if v == 2 { 0.5 * (tank.min[1] + tank.max[1]) } else { 0.0 },
+                    })
+                }
+            };
             let mps_fem::front::Series { points, skipped } =
-                match mps_fem::front::series(&run, scale.dp, |k, n| {
+                match mps_fem::front::series_by(&run, scale.dp, definition, |k, n| {
                     if !quiet && (k % 20 == 0 || k == n) {
                         eprint!("\rfront: frame {k}/{n}");
                     }
@@ -499,7 +536,7 @@ fn main() -> ExitCode {
                 eprintln!("error: {}: no whole frame with fluid", run.display());
                 return ExitCode::from(1);
             }
-            let csv_path = output.unwrap_or_else(|| run.join("front.csv"));
+            let csv_path = output.unwrap_or_else(|| run.join(format!("{stem}.csv")));
             let text = mps_fem::front::csv(&points, &scale);
             if let Err(e) = mps_fem::frame::write_atomic(&csv_path, text.as_bytes()) {
                 eprintln!("error: {}: cannot write: {e}", csv_path.display());
