@@ -297,8 +297,9 @@ fn parse_paper(s: &str) -> Result<(f64, f64), String> {
 const FRONT_HELP: &str = "Examples:
   post front runs/db2d --reference ../shared/reference/koshizuka_oka1996_front_pysph.csv
   post front runs/db2d --no-chart --quiet      # runs/db2d/front.csv only
-The front is the largest x of a fluid particle plus dp/2; Z = (front - x0)/L,
-T = t sqrt(2g/L).";
+  post front runs/db1m --gauge-height 0.03     # DualSPHysics' gauge: front_gauge.csv
+The front is the largest x of a fluid particle plus dp/2 (with --gauge-height,
+the gauge's); Z = (front - x0)/L, T = t sqrt(2g/L).";
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
