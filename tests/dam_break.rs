@@ -152,11 +152,11 @@ fn dam_break_2d_1m_front_is_at_least_as_close_as_dualsphysics() {
     assert_eq!((scale.width, scale.origin), (1.0, 0.0));
     let refs = reference("koshizuka_oka1996_front_pysph.csv");
     let refs = refs.parent().unwrap();
-    let gauge = mps_fem::front::Definition::Gauge(mps_fem::front::Gauge {
-        start: scale.origin,
-        level: case.tank().min[1] + 0.03,
-        mid: 0.0,
-    });
+    let gauge = mps_fem::front::Definition::Gauge(mps_fem::front::Gauge::in_tank(
+        case.tank(),
+        scale.origin,
+        0.03,
+    ));
     let mut like_for_like = None;
     for (name, def) in [
         ("leading particle", mps_fem::front::Definition::Leading),

@@ -48,6 +48,23 @@ pub struct Gauge {
     pub mid: f64,
 }
 
+impl Gauge {
+    /// The line `height` above `tank`'s floor (3D: at its mid-width),
+    /// walked from `start`.
+    pub fn in_tank(tank: &crate::case::Tank, start: f64, height: f64) -> Gauge {
+        let v = tank.min.len() - 1;
+        Gauge {
+            start,
+            level: tank.min[v] + height,
+            mid: if v == 2 {
+                0.5 * (tank.min[1] + tank.max[1])
+            } else {
+                0.0
+            },
+        }
+    }
+}
+
 /// DualSPHysics' default fill limits of the gauge (`JDsGaugeSystem`:
 /// `massfluid * (simulate2d ? 0.4 : 0.5)`).
 pub fn gauge_limit(dim: usize) -> f64 {
@@ -97,6 +114,7 @@ pub fn gauge_front_x(f: &Frame, dp: f64, g: &Gauge) -> Option<f64> {
     let volume = dp.powi(dim as i32);
     let limit = gauge_limit(dim);
     let step = 0.5 * dp;
+    // 2D: (x, level); 3D: (x, mid, level).
     let mut point = [g.start, g.mid, g.level];
     point[v] = g.level;
     let mut lo = 0;

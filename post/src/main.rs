@@ -470,8 +470,9 @@ fn main() -> ExitCode {
             let case_path = run.join("case.toml");
             let case = mps_fem::case::Case::load(&case_path).map_err(|e| e.to_string());
             let from_case = case
-                .clone()
-                .and_then(|c| mps_fem::front::Scale::from_case(&c));
+                .as_ref()
+                .map_err(String::clone)
+                .and_then(mps_fem::front::Scale::from_case);
             let mut scale = match from_case {
                 Ok(s) => s,
                 Err(_) if dp.is_some() && width.is_some() => mps_fem::front::Scale {
@@ -498,22 +499,19 @@ fn main() -> ExitCode {
             }
             let definition = match gauge_height {
                 None => mps_fem::front::Definition::Leading,
-                Some(h) => {
-                    let Ok(c) = case.as_ref().map(|c| c.tank.clone()) else {
-                        eprintln!("error: {}: cannot read the case (its tank places the gauge line): {}", case_path.display(), case.err().unwrap_or_default());
-                        return ExitCode::from(2);
-                    };
-                    let Some(tank) = c else {
+                Some(h) => match case.as_ref().map(|c| c.tank.as_ref()) {
+                    Ok(Some(tank)) => mps_fem::front::Definition::Gauge(
+                        mps_fem::front::Gauge::in_tank(tank, scale.origin, h),
+                    ),
+                    Ok(None) => {
                         eprintln!("error: {}: the case has no tank to place the gauge line in", case_path.display());
                         return ExitCode::from(2);
-                    };
-                    let v = tank.min.len() - 1;
-                    mps_fem::front::Definition::Gauge(mps_fem::front::Gauge {
-                        start: scale.origin,
-                        level: tank.min[v] + h,
-                        mid: if v == 2 { 0.5 * (tank.min[1] + tank.max[1]) } else { 0.0 },
-                    })
-                }
+                    }
+                    Err(e) => {
+                        eprintln!("error: {}: cannot read the case (its tank places the gauge line): {e}", case_path.display());
+                        return ExitCode::from(2);
+                    }
+                },
             };
             let mps_fem::front::Series { points, skipped } =
                 match mps_fem::front::series_by(&run, scale.dp, definition, |k, n| {
