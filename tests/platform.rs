@@ -49,30 +49,29 @@ fn stats(e: &[f64]) -> (f64, f64) {
 }
 
 /// The platform of cases/moored-platform.toml in still water (the dam's
-/// column removed), started at its Archimedes draft 0.0048 m. Tolerance
-/// from issue 5: "floats at its equilibrium draft within 2 %", taken here
-/// as 2 % of the thickness (0.16 mm; 2 % of the draft would be 0.096 mm).
-/// dp = 0.0025 (3 particles across, the fewest), dt = 4e-4 to keep the
-/// test under a minute.
-#[test]
-fn moored_platform_floats_near_its_archimedes_draft_in_still_water() {
+/// column removed, walls cut to 0.1 m: still water 0.04 m deep needs no
+/// walls 0.4 m high), at `dp`, dt = 4e-4, to `end`; `edit` changes the
+/// case further. Returns the run folder, its draft errors per frame (m)
+/// and its worst and mean, printed.
+fn still_water(
+    dp: f64,
+    end: f64,
+    edit: impl FnOnce(&mut Case),
+) -> (tempfile::TempDir, Vec<f64>, f64, f64) {
     let dir = tempfile::tempdir().unwrap();
     let case = repo().join("cases/moored-platform.toml");
-    let dp = 0.0025;
     let t0 = std::time::Instant::now();
     let out = run_case(&case, dir.path(), |c| {
         c.fluid_blocks.remove(0);
         c.simulation.dp = Some(dp);
         c.simulation.dt = Some(4e-4);
-        c.simulation.end_time = 0.4;
-        // Still water 0.04 m deep needs no walls 0.4 m high: cut to 0.1 m
-        // (960 fewer wall and dummy particles, 6,792 in all), the same draft errors
-        // (5.36 % / +3.30 %), 11.8 s against 14.0 s on an idle machine.
+        c.simulation.end_time = end;
         c.tank.as_mut().expect("the case has a tank").max[1] = 0.1;
+        edit(c);
     });
     assert_eq!(out, Outcome::Finished);
     println!("wall {:.1} s", t0.elapsed().as_secs_f64());
-    let e = draft_errors(dir.path(), dp, &[(0.2, 0.38), (0.52, 0.64)], 0.0, 1.0);
+    let e = draft_errors(dir.path(), dp, &[(0.2, 0.38), (0.52, 0.64)], 0.0, end + 0.1);
     let (worst, mean) = stats(&e);
     println!(
         "draft error: worst {:.2} % of t ({:.2} % of the draft), mean {:+.2} % of t",
@@ -80,6 +79,21 @@ fn moored_platform_floats_near_its_archimedes_draft_in_still_water() {
         100.0 * worst / DRAFT,
         100.0 * mean / THICKNESS
     );
+    (dir, e, worst, mean)
+}
+
+/// The platform of cases/moored-platform.toml in still water (the dam's
+/// column removed), started at its Archimedes draft 0.0048 m. Tolerance
+/// from issue 5: "floats at its equilibrium draft within 2 %", taken here
+/// as 2 % of the thickness (0.16 mm; 2 % of the draft would be 0.096 mm).
+/// dp = 0.0025 (3 particles across, the fewest), dt = 4e-4 to keep the
+/// test under a minute.
+#[test]
+fn moored_platform_floats_near_its_archimedes_draft_in_still_water() {
+    // Walls cut to 0.1 m: 960 fewer wall and dummy particles (6,792 in
+    // all), the same draft errors (5.36 % / +3.30 %), 11.8 s against 14.0 s
+    // on an idle machine.
+    let (_dir, _, worst, _) = still_water(0.0025, 0.4, |_| {});
     // ISSUE 5 TARGET MISSED: 2 % of the thickness is 0.16 mm, 0.064 dp.
     // Measured at dp = 0.0025 (face_pressure, relaxation 0.1,
     // one_sided_walls): worst 5.4 % of t, +3.3 % on average; with
@@ -92,6 +106,61 @@ fn moored_platform_floats_near_its_archimedes_draft_in_still_water() {
         worst / THICKNESS < 0.10,
         "draft off by {:.2} % of t (measured 5.4 %, target 2 %)",
         100.0 * worst / THICKNESS
+    );
+}
+
+/// What the platform's draft needs, found on 2026-12-25 (cases/README.md,
+/// "The moored platform's draft"): the same still water with the fluid's
+/// lattice fitted to the body (dp = 0.0016: the thickness 5 dp, the draft
+/// 3 dp, the depth 25 dp), Eq. 24 as printed (no face correction), Aitken
+/// sub-iterations and a hold to 0.1 s. The case itself cannot use these
+/// yet: in the bore they stop at 0.47 s (sub-iterations) or 0.77 s (the
+/// relaxed loads at this dp), a fluid particle pushed through the floor.
+/// Tolerance: issue 5's 2 % of t.
+#[test]
+fn a_platform_on_a_fitted_lattice_strongly_coupled_floats_within_about_2_percent() {
+    let (_dir, _, worst, _) = still_water(0.0016, 0.4, |c| {
+        c.coupling.face_pressure = false;
+        let k = &mut c.coupling;
+        (k.relaxation, k.iterations, k.tolerance) = (0.5, 10, 1e-2);
+        c.bodies[0].hold_until = Some(0.1);
+    });
+    // ISSUE 5 TARGET MISSED, narrowly. Measured: worst 2.2 % of t, mean
+    // -0.7 % (the case's dt 2e-4, by hand: 2.15 % / -0.2 %; 2.3 % to
+    // 0.8 s, 4.2 % by 1 s): the heave that the water's start-up sets
+    // going (its top layers settle by about 0.1 dp), lightly damped.
+    // Regression guard at twice the target:
+    assert!(
+        worst / THICKNESS < 0.04,
+        "draft off by {:.2} % of t (measured 2.2 %, target 2 %)",
+        100.0 * worst / THICKNESS
+    );
+}
+
+/// The case's own coupling (loads under-relaxed by 0.1, no
+/// sub-iterations) in the same still water, to 1 s: the light platform
+/// (many times its mass of water in heave) sinks, then drifts up and out
+/// of the water while the fluid force stays at its weight. The relaxed
+/// loads lag its motion. The run must say so as it sets in (the flip
+/// warning). Issue 8's light structure without the remedy; the test above
+/// has it.
+#[test]
+fn the_relaxed_platform_drifts_out_of_still_water_and_the_run_warns() {
+    let (dir, e, _, _) = still_water(0.0025, 1.0, |_| {});
+    let last = *e.last().unwrap();
+    println!("draft error at 1 s {:+.2} % of t", 100.0 * last / THICKNESS);
+    // Measured: 5.6 mm up at 1.0 s (-70 % of t or more: out of the
+    // water), flip warnings from 0.32 s; at dp 0.0016 with the relaxed
+    // loads -30 % of t by 0.8 s (by hand).
+    assert!(
+        last < -0.10 * THICKNESS,
+        "the relaxed platform held its draft ({:+.2} % of t): the instability this test shows is gone",
+        100.0 * last / THICKNESS
+    );
+    let log = std::fs::read_to_string(dir.path().join("log.txt")).unwrap();
+    assert!(
+        log.contains("added-mass instability"),
+        "no added-mass warning in the log"
     );
 }
 

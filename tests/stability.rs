@@ -263,18 +263,29 @@ fn largest_deflection(dir: &Path) -> f64 {
 /// tank floor beneath it: the run stops naming it (a structure that runs
 /// away itself is stopped by the exploding-structure check,
 /// tests/checkpoint.rs). A linear beam is not valid at such deflections
-/// (`geometry = "corotational"`), and the light, soft body needs the
-/// coupling's sub-iterations.
+/// (`geometry = "corotational"`). Nor do the coupling's sub-iterations
+/// rescue the soft body: with Aitken's (`iterations = 10`, the settings
+/// that hold the paper's platform in still water, tests/platform.rs)
+/// even the 100-times-softer platform stops at 0.17 s, after its hold,
+/// under the bore: the sub-iterations stop converging (61 of 414 steps
+/// at the limit) and a particle leaves at 73 m/s. For a soft body the
+/// relaxed loads are the remedy, for a light stiff one the sub-iterations.
 #[test]
 fn a_very_soft_platform_survives_at_e_4_kpa_and_stops_clearly_at_400_pa() {
     let tmp = tempfile::tempdir().unwrap();
     let case = repo().join("cases/moored-platform.toml");
-    let run = |name: &str, e: f64| {
+    let run = |name: &str, e: f64, aitken: bool| {
         let dir = tmp.path().join(name);
         let out = run_case(&case, &dir, |c| {
             let s = &mut c.simulation;
             (s.dp, s.dt, s.end_time, s.output_interval) = (Some(0.0025), Some(4e-4), 0.2, 0.01);
             c.bodies[0].beam.as_mut().unwrap().youngs_modulus = e;
+            if aitken {
+                let k = &mut c.coupling;
+                (k.relaxation, k.iterations, k.tolerance) = (0.5, 10, 1e-2);
+                k.face_pressure = false;
+                c.bodies[0].hold_until = Some(0.1);
+            }
         });
         assert!(frames(&dir).iter().all(finite));
         let s = summary(&dir);
@@ -285,17 +296,22 @@ fn a_very_soft_platform_survives_at_e_4_kpa_and_stops_clearly_at_400_pa() {
         );
         (out, d, s)
     };
-    let (out, d, _) = run("soft", 0.004e6);
+    let (out, d, _) = run("soft", 0.004e6, false);
     assert_eq!(out, Outcome::Finished);
-    // Measured 3.6 mm; the paper's E = 0.4 MPa platform bends by about a
+    // Measured 2.5 mm (3.6 mm before one-sided walls); the paper's E = 0.4 MPa platform bends by about a
     // millimetre by then (cases/README.md).
     assert!(d > 0.002 && d < 0.1, "{d} m");
-    let (out, d, s) = run("softer", 400.0);
+    let (out, d, s) = run("softer", 400.0, false);
     let st = s["status"].as_str().unwrap();
     assert!(matches!(out, Outcome::Stopped(_)), "{out:?}");
     assert!(st.contains("left the domain"), "{st}");
     assert!(s["coupling"]["added_mass_warnings"].as_u64().unwrap() >= 1);
     assert!(d > 0.01, "{d} m");
+    // Measured: stopped at 0.166 s, a particle at 73 m/s out through the
+    // right wall; the frames before it finite (checked in `run`).
+    let (out, _, s) = run("soft-aitken", 0.004e6, true);
+    assert!(matches!(out, Outcome::Stopped(_)), "{out:?}");
+    assert!(s["status"].as_str().unwrap().contains("left the domain"));
 }
 
 /// The dam break (cases/dam-break-2d.toml at dp = 0.0073, 800 fluid
