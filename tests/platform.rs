@@ -51,13 +51,13 @@ fn stats(e: &[f64]) -> (f64, f64) {
 /// The platform of cases/moored-platform.toml in still water (the dam's
 /// column removed, walls cut to 0.1 m: still water 0.04 m deep needs no
 /// walls 0.4 m high), at `dp`, dt = 4e-4, to `end`; `edit` changes the
-/// case further. Returns the run folder, its draft errors per frame (m)
-/// and its worst and mean, printed.
+/// case further. Prints the worst and mean draft errors; returns the run
+/// folder, the errors per frame (m) and the worst.
 fn still_water(
     dp: f64,
     end: f64,
     edit: impl FnOnce(&mut Case),
-) -> (tempfile::TempDir, Vec<f64>, f64, f64) {
+) -> (tempfile::TempDir, Vec<f64>, f64) {
     let dir = tempfile::tempdir().unwrap();
     let case = repo().join("cases/moored-platform.toml");
     let t0 = std::time::Instant::now();
@@ -79,7 +79,7 @@ fn still_water(
         100.0 * worst / DRAFT,
         100.0 * mean / THICKNESS
     );
-    (dir, e, worst, mean)
+    (dir, e, worst)
 }
 
 /// The platform of cases/moored-platform.toml in still water (the dam's
@@ -93,7 +93,7 @@ fn moored_platform_floats_near_its_archimedes_draft_in_still_water() {
     // Walls cut to 0.1 m: 960 fewer wall and dummy particles (6,792 in
     // all), the same draft errors (5.36 % / +3.30 %), 11.8 s against 14.0 s
     // on an idle machine.
-    let (_dir, _, worst, _) = still_water(0.0025, 0.4, |_| {});
+    let (_dir, _, worst) = still_water(0.0025, 0.4, |_| {});
     // ISSUE 5 TARGET MISSED: 2 % of the thickness is 0.16 mm, 0.064 dp.
     // Measured at dp = 0.0025 (face_pressure, relaxation 0.1,
     // one_sided_walls): worst 5.4 % of t, +3.3 % on average; with
@@ -119,12 +119,7 @@ fn moored_platform_floats_near_its_archimedes_draft_in_still_water() {
 /// Tolerance: issue 5's 2 % of t.
 #[test]
 fn a_platform_on_a_fitted_lattice_strongly_coupled_floats_within_about_2_percent() {
-    let (_dir, _, worst, _) = still_water(0.0016, 0.4, |c| {
-        c.coupling.face_pressure = false;
-        let k = &mut c.coupling;
-        (k.relaxation, k.iterations, k.tolerance) = (0.5, 10, 1e-2);
-        c.bodies[0].hold_until = Some(0.1);
-    });
+    let (_dir, _, worst) = still_water(0.0016, 0.4, platform_still_water_settings);
     // ISSUE 5 TARGET MISSED, narrowly. Measured: worst 2.2 % of t, mean
     // -0.7 % (the case's dt 2e-4, by hand: 2.15 % / -0.2 %; 2.3 % to
     // 0.8 s, 4.2 % by 1 s): the heave that the water's start-up sets
@@ -146,7 +141,7 @@ fn a_platform_on_a_fitted_lattice_strongly_coupled_floats_within_about_2_percent
 /// has it.
 #[test]
 fn the_relaxed_platform_drifts_out_of_still_water_and_the_run_warns() {
-    let (dir, e, _, _) = still_water(0.0025, 1.0, |_| {});
+    let (dir, e, _) = still_water(0.0025, 1.0, |_| {});
     let last = *e.last().unwrap();
     println!("draft error at 1 s {:+.2} % of t", 100.0 * last / THICKNESS);
     // Measured: 5.6 mm up at 1.0 s (-70 % of t or more: out of the

@@ -281,10 +281,7 @@ fn a_very_soft_platform_survives_at_e_4_kpa_and_stops_clearly_at_400_pa() {
             (s.dp, s.dt, s.end_time, s.output_interval) = (Some(0.0025), Some(4e-4), 0.2, 0.01);
             c.bodies[0].beam.as_mut().unwrap().youngs_modulus = e;
             if aitken {
-                let k = &mut c.coupling;
-                (k.relaxation, k.iterations, k.tolerance) = (0.5, 10, 1e-2);
-                k.face_pressure = false;
-                c.bodies[0].hold_until = Some(0.1);
+                platform_still_water_settings(c);
             }
         });
         assert!(frames(&dir).iter().all(finite));
