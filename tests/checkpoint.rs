@@ -34,6 +34,9 @@ fn platform(dir: &Path) -> PathBuf {
     write_case(dir, "cases/moored-platform.toml", "platform.toml", |c| {
         c.simulation.dp = Some(0.0025);
         c.simulation.end_time = 0.03;
+        // Free from the start (the case holds it to 0.1 s): the state
+        // checkpointed is a moving, bending body's.
+        c.bodies[0].hold_until = None;
         c.simulation.output_interval = 0.005;
         c.probes = vec![toml::from_str("name = \"floor\"\npoint = [0.3, 0.005]").unwrap()];
     })

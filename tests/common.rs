@@ -263,14 +263,3 @@ pub fn positions_apart(a: &Frame, b: &Frame) -> f64 {
         .map(|(p, q)| (0..3).map(|k| (p[k] - q[k]).abs()).fold(0.0, f64::max))
         .fold(0.0, f64::max)
 }
-
-/// The moored platform's still-water settings of 2026-12-25 (cases/README.md,
-/// "The moored platform's draft"), which its case cannot use in the bore
-/// yet: Eq. 24 as printed (no face correction), Aitken sub-iterations
-/// (first factor 0.5, at most 10, tolerance 1e-2) and a hold to 0.1 s.
-pub fn platform_still_water_settings(c: &mut Case) {
-    let k = &mut c.coupling;
-    k.face_pressure = false;
-    (k.relaxation, k.iterations, k.tolerance) = (0.5, 10, 1e-2);
-    c.bodies[0].hold_until = Some(0.1);
-}

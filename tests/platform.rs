@@ -83,73 +83,49 @@ fn still_water(
 }
 
 /// The platform of cases/moored-platform.toml in still water (the dam's
-/// column removed), started at its Archimedes draft 0.0048 m. Tolerance
-/// from issue 5: "floats at its equilibrium draft within 2 %", taken here
-/// as 2 % of the thickness (0.16 mm; 2 % of the draft would be 0.096 mm).
-/// dp = 0.0025 (3 particles across, the fewest), dt = 4e-4 to keep the
-/// test under a minute.
+/// column removed), started at its Archimedes draft 0.0048 m, with the
+/// case's own settings (dp = 0.0016: the lattice fitted to the body;
+/// relaxed loads; Newmark with numerical dissipation; held to 0.1 s), to
+/// 1 s at dt = 4e-4. The draft before the bore arrives is checked in the
+/// bore itself (the test below); this one shows that it stays there:
+/// without the dissipation the relaxed platform drifts out of the water
+/// (the next test).
 #[test]
-fn moored_platform_floats_near_its_archimedes_draft_in_still_water() {
-    // Walls cut to 0.1 m: 960 fewer wall and dummy particles (6,792 in
-    // all), the same draft errors (5.36 % / +3.30 %), 11.8 s against 14.0 s
-    // on an idle machine.
-    let (_dir, _, worst) = still_water(0.0025, 0.4, |_| {});
-    // ISSUE 5 TARGET MISSED: 2 % of the thickness is 0.16 mm, 0.064 dp.
-    // Measured at dp = 0.0025 (face_pressure, relaxation 0.1,
-    // one_sided_walls): worst 5.4 % of t, +3.3 % on average; with
-    // two-sided wall rows the platform sank by about 0.55 mm (0.2 dp)
-    // over the first 0.12 s and heaved slowly about its draft: worst
-    // 7.0 % of t (11.6 % of the draft), +5 % on average. Without face_pressure (Eq. 24 as printed)
-    // it sinks 1.4 mm: 17 % of t. The error is a fraction of dp, as on the
-    // floating box (cases/README.md). Kept as a regression guard:
-    assert!(
-        worst / THICKNESS < 0.10,
-        "draft off by {:.2} % of t (measured 5.4 %, target 2 %)",
-        100.0 * worst / THICKNESS
-    );
-}
-
-/// What the platform's draft needs, found on 2026-12-25 (cases/README.md,
-/// "The moored platform's draft"): the same still water with the fluid's
-/// lattice fitted to the body (dp = 0.0016: the thickness 5 dp, the draft
-/// 3 dp, the depth 25 dp), Eq. 24 as printed (no face correction), Aitken
-/// sub-iterations and a hold to 0.1 s. The case itself cannot use these
-/// yet: in the bore they stop at 0.47 s (sub-iterations) or 0.77 s (the
-/// relaxed loads at this dp), a fluid particle pushed through the floor.
-/// Tolerance: issue 5's 2 % of t.
-#[test]
-fn a_platform_on_a_fitted_lattice_strongly_coupled_floats_within_about_2_percent() {
-    let (_dir, _, worst) = still_water(0.0016, 0.4, platform_still_water_settings);
-    // ISSUE 5 TARGET MISSED, narrowly. Measured: worst 2.2 % of t, mean
-    // -0.7 % (the case's dt 2e-4, by hand: 2.15 % / -0.2 %; 2.3 % to
-    // 0.8 s, 4.2 % by 1 s): the heave that the water's start-up sets
-    // going (its top layers settle by about 0.1 dp), lightly damped.
-    // Regression guard at twice the target:
+fn moored_platform_stays_at_its_archimedes_draft_in_still_water() {
+    let (dir, _, worst) = still_water(0.0016, 1.0, |_| {});
+    // Measured: worst 2.35 % of t (to 0.14 s 1.73 %), mean -0.2 %: a
+    // slow heave of about +-2 % of t (0.15 mm, 0.1 dp) that the water's
+    // start-up sets going. Issue 5 asks for 2 % before the wave arrives
+    // (the next test but one); over a whole second in still water this
+    // guards against the drift at twice that:
     assert!(
         worst / THICKNESS < 0.04,
-        "draft off by {:.2} % of t (measured 2.2 %, target 2 %)",
+        "draft off by {:.2} % of t in still water (measured 2.35 %)",
         100.0 * worst / THICKNESS
     );
+    let log = std::fs::read_to_string(dir.path().join("log.txt")).unwrap();
+    assert!(!log.contains("added-mass instability"), "flip warnings");
 }
 
-/// The case's own coupling (loads under-relaxed by 0.1, no
-/// sub-iterations) in the same still water, to 1 s: the light platform
-/// (many times its mass of water in heave) sinks, then drifts up and out
-/// of the water while the fluid force stays at its weight. The relaxed
-/// loads lag its motion. The run must say so as it sets in (the flip
-/// warning). Issue 8's light structure without the remedy; the test above
-/// has it.
+/// The same still water with the average-acceleration Newmark step (beta
+/// 0.25, gamma 0.5: no numerical dissipation), the case otherwise as it
+/// is: the beam's element-scale modes ring undamped under the noisy wall
+/// pressures, the end nodes' rotations jitter from step to step, and the
+/// jittering boundary pumps the water under the platform: it drifts up and
+/// out while the fluid force stays at its weight, and the run warns (the
+/// flip warning). Issue 8's light structure without its remedy.
 #[test]
-fn the_relaxed_platform_drifts_out_of_still_water_and_the_run_warns() {
-    let (dir, e, _) = still_water(0.0025, 1.0, |_| {});
+fn without_numerical_dissipation_the_platform_drifts_out_of_still_water_and_the_run_warns() {
+    let (dir, e, _) = still_water(0.0016, 1.0, |c| {
+        c.bodies[0].newmark = mps_fem::newmark::NewmarkParams::default();
+    });
     let last = *e.last().unwrap();
     println!("draft error at 1 s {:+.2} % of t", 100.0 * last / THICKNESS);
-    // Measured: 5.6 mm up at 1.0 s (-70 % of t or more: out of the
-    // water), flip warnings from 0.32 s; at dp 0.0016 with the relaxed
-    // loads -30 % of t by 0.8 s (by hand).
+    // Measured: -55 % of t at 1 s (-2.3 % at 0.4 s, -30 % at 0.8 s),
+    // 5 flip warnings from 0.46 s.
     assert!(
         last < -0.10 * THICKNESS,
-        "the relaxed platform held its draft ({:+.2} % of t): the instability this test shows is gone",
+        "the platform held its draft ({:+.2} % of t) without the dissipation: the drift this test shows is gone",
         100.0 * last / THICKNESS
     );
     let log = std::fs::read_to_string(dir.path().join("log.txt")).unwrap();
@@ -157,22 +133,30 @@ fn the_relaxed_platform_drifts_out_of_still_water_and_the_run_warns() {
         log.contains("added-mass instability"),
         "no added-mass warning in the log"
     );
+    // The warning names the fix this body needs.
+    assert!(
+        log.contains("gamma = 0.6"),
+        "the warning does not name the Newmark fix"
+    );
 }
 
-/// The dam-break wave of cases/moored-platform.toml at dp = 0.0025,
-/// dt = 4e-4, for 0.5 s (the bore reaches the platform at about 0.15 s).
-/// Physical checks (no published curves, /work/shared/reference/README.md):
-/// the wave pushes the platform downstream (positive surge) and lifts it,
-/// it pitches, it bends (nodes.csv), and the run stays finite.
+/// The dam-break wave of cases/moored-platform.toml as it is (dp = 0.0016,
+/// dt = 2e-4) for 0.5 s (the bore reaches the platform at about 0.14 s).
+/// Issue 5: "the platform floats at its equilibrium draft before the wave
+/// arrives (within 2 %)", taken as 2 % of the thickness (0.16 mm; 2 % of
+/// the draft would be 0.096 mm), against the still level downstream.
+/// Physical checks after it (no published curves,
+/// /work/shared/reference/README.md): the wave pushes the platform
+/// downstream (positive surge) and lifts it, it pitches, it bends
+/// (nodes.csv), and the run stays finite.
 #[test]
 fn dam_break_wave_surges_heaves_pitches_and_bends_the_moored_platform() {
     let dir = tempfile::tempdir().unwrap();
     let case = repo().join("cases/moored-platform.toml");
-    let dp = 0.0025;
+    let dp = 0.0016;
     let t0 = std::time::Instant::now();
     let out = run_case(&case, dir.path(), |c| {
-        c.simulation.dp = Some(dp);
-        c.simulation.dt = Some(4e-4);
+        assert_eq!(c.simulation.dp, Some(dp), "the case's dp");
         c.simulation.end_time = 0.5;
     });
     assert_eq!(out, Outcome::Finished);
@@ -192,6 +176,12 @@ fn dam_break_wave_surges_heaves_pitches_and_bends_the_moored_platform() {
         100.0 * worst / THICKNESS,
         100.0 * worst / DRAFT,
         100.0 * mean / THICKNESS
+    );
+    // Measured: worst 1.15 % of t, mean -0.8 % (arrival at 0.14 s).
+    assert!(
+        worst / THICKNESS <= 0.02,
+        "draft before the wave off by {:.2} % of t (issue 5: 2 %)",
+        100.0 * worst / THICKNESS
     );
     let rows = body_rows(dir.path(), "platform");
     let range = |k: usize| {

@@ -255,21 +255,21 @@ fn largest_deflection(dir: &Path) -> f64 {
 
 /// The moored platform of cases/moored-platform.toml (dp 0.0025, the
 /// coarsest its 8 mm boundary allows; dt 4e-4 as cases/README.md's
-/// coupling study; the bore reaches it at about 0.14 s) made softer, to
-/// 0.2 s. 100 times softer (E = 0.004 MPa) it survives, bending by a few
-/// per cent of its 0.1 m length. 1000 times softer again (E = 400 Pa) it
-/// folds under the bore by more than a tenth of its length, the coupling
-/// reports the added-mass flip, and a fluid particle is pushed through the
-/// tank floor beneath it: the run stops naming it (a structure that runs
-/// away itself is stopped by the exploding-structure check,
-/// tests/checkpoint.rs). A linear beam is not valid at such deflections
-/// (`geometry = "corotational"`). Nor do the coupling's sub-iterations
-/// rescue the soft body: with Aitken's (`iterations = 10`, the settings
-/// that hold the paper's platform in still water, tests/platform.rs)
-/// even the 100-times-softer platform stops at 0.17 s, after its hold,
-/// under the bore: the sub-iterations stop converging (61 of 414 steps
-/// at the limit) and a particle leaves at 73 m/s. For a soft body the
-/// relaxed loads are the remedy, for a light stiff one the sub-iterations.
+/// coupling study; the case holds it to 0.1 s and the bore reaches it at
+/// about 0.14 s) made softer, to 0.3 s. 100 times softer (E = 0.004 MPa)
+/// it survives, bending by a fifth of its 0.1 m length. 1000 times softer
+/// again (E = 400 Pa) it folds under the bore by more than a tenth of its
+/// length, the coupling reports the added-mass flip, and a fluid particle
+/// is pushed through the tank floor beneath it: the run stops naming it
+/// (a structure that runs away itself is stopped by the
+/// exploding-structure check, tests/checkpoint.rs). A linear beam is not
+/// valid at such deflections (`geometry = "corotational"`). Nor do the
+/// coupling's sub-iterations rescue the soft body: with Aitken's
+/// (`iterations = 10`, first factor 0.5, tolerance 1e-2) even the
+/// 100-times-softer platform stops, after its hold, under the bore: the
+/// sub-iterations stop converging and the flow blows up. For a soft body
+/// the relaxed loads are the remedy, for a light stiff one the
+/// sub-iterations.
 #[test]
 fn a_very_soft_platform_survives_at_e_4_kpa_and_stops_clearly_at_400_pa() {
     let tmp = tempfile::tempdir().unwrap();
@@ -278,10 +278,12 @@ fn a_very_soft_platform_survives_at_e_4_kpa_and_stops_clearly_at_400_pa() {
         let dir = tmp.path().join(name);
         let out = run_case(&case, &dir, |c| {
             let s = &mut c.simulation;
-            (s.dp, s.dt, s.end_time, s.output_interval) = (Some(0.0025), Some(4e-4), 0.2, 0.01);
+            (s.dp, s.dt, s.end_time, s.output_interval) = (Some(0.0025), Some(4e-4), 0.3, 0.01);
             c.bodies[0].beam.as_mut().unwrap().youngs_modulus = e;
             if aitken {
-                platform_still_water_settings(c);
+                // Aitken's sub-iterations (README, "Fluid-structure coupling").
+                let k = &mut c.coupling;
+                (k.relaxation, k.iterations, k.tolerance) = (0.5, 10, 1e-2);
             }
         });
         assert!(frames(&dir).iter().all(finite));
@@ -295,8 +297,10 @@ fn a_very_soft_platform_survives_at_e_4_kpa_and_stops_clearly_at_400_pa() {
     };
     let (out, d, _) = run("soft", 0.004e6, false);
     assert_eq!(out, Outcome::Finished);
-    // Measured 2.5 mm (3.6 mm before one-sided walls); the paper's E = 0.4 MPa platform bends by about a
-    // millimetre by then (cases/README.md).
+    // Measured 23.5 mm, 3 flip warnings (2026-12-25, the case with its
+    // hold and Newmark dissipation; to 0.2 s without them 2.5 mm, 3.6 mm
+    // before one-sided walls); the paper's E = 0.4 MPa platform bends by
+    // 7.8 mm at most over 2 s (cases/README.md).
     assert!(d > 0.002 && d < 0.1, "{d} m");
     let (out, d, s) = run("softer", 400.0, false);
     let st = s["status"].as_str().unwrap();
@@ -304,8 +308,11 @@ fn a_very_soft_platform_survives_at_e_4_kpa_and_stops_clearly_at_400_pa() {
     assert!(st.contains("left the domain"), "{st}");
     assert!(s["coupling"]["added_mass_warnings"].as_u64().unwrap() >= 1);
     assert!(d > 0.01, "{d} m");
-    // Measured: stopped at 0.166 s, a particle at 73 m/s out through the
-    // right wall; the frames before it finite (checked in `run`).
+    // Measured: stopped at 0.206 s, a particle at 49 m/s out through the
+    // floor, 30 mm of fold by then; the frames before it finite (checked
+    // in `run`). With Aitken, E = 4 kPa: stopped at 0.193 s (3.5
+    // sub-iterations a step, 63 of 482 steps at the limit), a particle
+    // out through the floor.
     let (out, _, s) = run("soft-aitken", 0.004e6, true);
     assert!(matches!(out, Outcome::Stopped(_)), "{out:?}");
     assert!(s["status"].as_str().unwrap().contains("left the domain"));

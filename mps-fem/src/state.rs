@@ -82,6 +82,20 @@ pub struct Simulation<const D: usize> {
     whole_counts: [usize; 3],
 }
 
+/// The added-mass warnings' further fix for an elastic body: its
+/// element-scale modes, excited by the wall pressures' noise, ring
+/// undamped with the average-acceleration Newmark step
+/// (cases/moored-platform.toml).
+fn elastic_fix(b: &Body) -> &'static str {
+    match &b.elastic {
+        Some(e) if e.newmark.params.gamma <= 0.5 => {
+            "; for an elastic body also numerical dissipation in its Newmark step ([[bodies]] newmark = \
+             { beta = 0.3025, gamma = 0.6 })"
+        }
+        _ => "",
+    }
+}
+
 fn coupling_gravity<const D: usize>(g: &Vector<D>) -> nalgebra::Vector3<f64> {
     let mut o = nalgebra::Vector3::zeros();
     o.as_mut_slice()[..D].copy_from_slice(g.as_slice());
@@ -549,9 +563,10 @@ impl<const D: usize> Simulation<D> {
                         "warning: t = {:.6} s: body `{}`: the fluid force flips back and forth by more than half \
                          the body's weight from one structural step to the next: the added-mass instability of \
                          the weak coupling (a light structure); set [coupling] iterations = 10 (sub-iterations) \
-                         or relaxation = 0.1",
+                         or relaxation = 0.1{}",
                         t0 + dts,
-                        b.name
+                        b.name,
+                        elastic_fix(b)
                     ));
                 }
             }
@@ -571,10 +586,11 @@ impl<const D: usize> Simulation<D> {
                     c.warnings.push(format!(
                         "warning: t = {:.6} s: body `{}`: boundary speed grew from {before:.3e} to {after:.3e} m/s \
                          in one structural step (factor > {}): a possible added-mass instability of the \
-                         weak coupling; try [coupling] iterations = 10 (sub-iterations) or relaxation = 0.1",
+                         weak coupling; try [coupling] iterations = 10 (sub-iterations) or relaxation = 0.1{}",
                         t0 + dts,
                         b.name,
-                        c.growth_warning
+                        c.growth_warning,
+                        elastic_fix(b)
                     ));
                 }
             }
